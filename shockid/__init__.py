@@ -1,0 +1,31 @@
+"""shockid: physical twin-tube damper and quarter-car models in CasADi, identified from rig data.
+
+The public API is re-exported here lazily, so that ``import shockid`` (and ``shockid --version``)
+stays fast: CasADi, numpy and matplotlib load on first use.
+"""
+
+from ._version import __version__
+
+_EXPORTS = {
+    "DamperParameters": "damper_params",
+    "default_damper": "damper_params",
+    "TwinTubeDamper": "damper",
+    "DamperRig": "simulate",
+    "SolverSettings": "simulate",
+    "SimulationResult": "results",
+    "VelocitySweepResult": "results",
+    "ShockidError": "errors",
+    "ParameterError": "errors",
+    "InputError": "errors",
+    "IntegratorError": "errors",
+}
+
+__all__ = ["__version__", *_EXPORTS]
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        from importlib import import_module
+
+        return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module 'shockid' has no attribute '{name}'")
