@@ -154,8 +154,12 @@ def _read_value(raw: Any, spec: dataclasses.Field, path: str) -> Any:
         raise ParameterError(str(err)) from None
 
 
-def from_dict(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
-    """Build ``cls`` from a nested dict; missing entries keep their defaults, unknown ones are errors."""
+def from_dict(cls: type, data: dict[str, Any], prefix: str = "", base: Any = None) -> Any:
+    """Build ``cls`` from a nested dict; missing entries keep their defaults, unknown ones are errors.
+
+    Defaults are those of ``base`` when given; a group keeps its own default (a bundled valve), not
+    the generic defaults of its class.
+    """
     if not isinstance(data, dict):
         raise ParameterError(f"{prefix.rstrip('.') or 'parameters'}: expected a table, got {data!r}")
     fields_by_name = {f.name: f for f in dataclasses.fields(cls)}
@@ -164,18 +168,26 @@ def from_dict(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
         raise ParameterError(
             f"unknown parameter '{prefix}{unknown[0]}' (known: {', '.join(prefix + n for n in fields_by_name)})"
         )
-    kwargs = {}
+    kwargs = {} if base is None else {name: getattr(base, name) for name in fields_by_name}
     for name, raw in data.items():
         f = fields_by_name[name]
         group_type = f.metadata.get("group")
         if group_type is not None:
-            kwargs[name] = from_dict(group_type, raw, f"{prefix}{name}.")
+            default = getattr(base, name) if base is not None else _field_default(f)
+            kwargs[name] = from_dict(group_type, raw, f"{prefix}{name}.", default)
         else:
             kwargs[name] = _read_value(raw, f, prefix + name)
     try:
         return cls(**kwargs)
     except TypeError as err:
         raise ParameterError(f"{prefix.rstrip('.') or cls.__name__}: {err}") from None
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    """The default value of a dataclass field (``None`` when it has none)."""
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None if f.default is dataclasses.MISSING else f.default
 
 
 def group(cls: type, default: Any = dataclasses.MISSING, optional: bool = False):

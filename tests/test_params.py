@@ -139,3 +139,13 @@ def test_from_dict_missing_entries_keep_defaults():
     assert p.gas.charge_pressure == 0.8e6
     assert p.gas.polytropic_exponent == default_damper().gas.polytropic_exponent
     assert p.rebound_valve == default_damper().rebound_valve
+
+
+def test_partial_valve_table_keeps_that_valves_bundled_values():
+    """A file that sets one field of a valve changes only that field, not the whole valve."""
+    p = from_dict(DamperParameters, {"compression_valve": {"preload": 2e-5}})
+    bundled = default_damper().compression_valve
+    assert p.compression_valve.preload == 2e-5
+    assert p.compression_valve.stack == bundled.stack
+    assert p.compression_valve.clamp_radius == bundled.clamp_radius
+    assert p.compression_valve.port_areas == bundled.port_areas
