@@ -1,0 +1,174 @@
+"""Quarter car (2 DOF) driven through its tyre by a road, with any damper force law.
+
+Coordinates from static equilibrium, up positive: ``x1`` unsprung, ``x2`` sprung [m]; damper
+stroke ``x = x1 - x2`` (compression positive) and compression-positive damper force ``F_d``:
+
+    Ms x2'' = -Ks (x2 - x1) + (F_d - F_d0)
+    Mu x1'' =  Ks (x2 - x1) - (F_d - F_d0) + Kt (xo - x1) + Ct (xo' - x1')
+
+``F_d0`` is the damper's force at rest (the gas rod force of the twin-tube damper); the spring
+preload carries the weight less ``F_d0``, so the car is in equilibrium at rest on level road. The
+damper's internal states (chamber pressures, gas volume) are integrated together with the
+vehicle states in one stiff system (CVODES/IDAS). Vehicle, damper and road parameters are one
+symbolic parameter input: one cached integrator per structure and time grid.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import casadi as ca
+import numpy as np
+
+from .damper_laws import LinearDamper, NonlinearDamper
+from .errors import InputError, IntegratorError
+from .params import flatten
+from .quarter_car_result import QuarterCarResult
+from .road import Road
+from .simulate import SolverSettings
+from .vehicle_params import VehicleParameters
+
+VEHICLE_STATES = ("unsprung_displacement", "unsprung_velocity", "sprung_displacement", "sprung_velocity")
+VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # m, m/s: the integrator sees O(1) numbers
+WORK_NAMES = ("road_work", "damper_work", "tyre_damping_work")  # J
+OUTPUT_NAMES = (
+    "road_height", "road_velocity",
+    "unsprung_displacement", "unsprung_velocity", "unsprung_acceleration",
+    "sprung_displacement", "sprung_velocity", "sprung_acceleration",
+    "suspension_travel", "damper_velocity", "damper_force", "tyre_force_dynamic",
+)
+
+
+def quarter_car_equations(t, state, vehicle, law, damper_vector, road: Road, road_vector):
+    """``(rates, outputs, powers)`` of the quarter car in SI, for numbers or CasADi symbols.
+
+    ``state = [x1, v1, x2, v2, *damper internal states]``; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``;
+    ``powers`` = road power on the tyre, power absorbed by the damper, tyre damping power [W].
+    """
+    ms, mu, ks, kt, ct = (vehicle[i] for i in range(5))
+    x1, v1, x2, v2 = state[:4]
+    internal = list(state[4:])
+    xo, vo = road.profile(t, road_vector)
+    stroke, stroke_velocity = x1 - x2, v1 - v2
+    force, internal_rates, damper_outputs = law.force_and_rates(stroke, stroke_velocity, internal, damper_vector)
+    static_force, _, _ = law.force_and_rates(0.0, 0.0, law.initial_internal(damper_vector), damper_vector)
+    damper_dynamic = force - static_force
+    spring = ks * (x2 - x1)
+    tyre = kt * (xo - x1) + ct * (vo - v1)
+    a2 = (-spring + damper_dynamic) / ms
+    a1 = (spring - damper_dynamic + tyre) / mu
+    outputs = {
+        "road_height": xo, "road_velocity": vo,
+        "unsprung_displacement": x1, "unsprung_velocity": v1, "unsprung_acceleration": a1,
+        "sprung_displacement": x2, "sprung_velocity": v2, "sprung_acceleration": a2,
+        "suspension_travel": stroke, "damper_velocity": stroke_velocity, "damper_force": force,
+        "tyre_force_dynamic": tyre,
+    }
+    for name in law.internal_names:
+        outputs[name] = damper_outputs[name]
+    powers = [tyre * vo, damper_dynamic * stroke_velocity, ct * (v1 - vo) ** 2]
+    return [v1, a1, v2, a2, *internal_rates], outputs, powers
+
+
+class SymbolicQuarterCar:
+    """Scaled CasADi rates, quadratures and outputs for one damper and road structure."""
+
+    def __init__(self, law, road: Road):
+        self.scales = VEHICLE_SCALES + tuple(law.internal_scales)
+        self.output_names = OUTPUT_NAMES + tuple(law.internal_names)
+        self.law, self.road = law, road
+        self.z = ca.SX.sym("z", len(self.scales))
+        self.t = ca.SX.sym("t")
+        n_v, n_d, n_r = 5, len(law.values), road.values.size
+        self.p = ca.SX.sym("p", n_v + n_d + n_r)
+        vehicle, damper, road_p = self.p[:n_v], self.p[n_v:n_v + n_d], self.p[n_v + n_d:]
+        state = [self.z[i] * s for i, s in enumerate(self.scales)]
+        rates, outputs, powers = quarter_car_equations(self.t, state, vehicle, law, damper, road, road_p)
+        self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
+        self.quad = ca.vertcat(*powers)
+        self.outputs = ca.Function("outputs", [self.z, self.t, self.p],
+                                   [ca.vertcat(*[outputs[k] for k in self.output_names])])
+        internal0 = law.initial_internal(damper)
+        z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)]
+        self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])
+
+    def integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
+        dae = {"x": self.z, "t": self.t, "p": self.p, "ode": self.zdot, "quad": self.quad}
+        return ca.integrator("quarter_car", settings.method, dae, grid[0], list(grid), settings.casadi_options())
+
+
+_SYMBOLIC: dict[tuple, SymbolicQuarterCar] = {}
+_INTEGRATORS: dict[tuple, ca.Function] = {}
+_CACHE_SIZE = 16
+
+
+def _cached(cache: dict, key, build):
+    if key not in cache:
+        if len(cache) >= _CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = build()
+    return cache[key]
+
+
+def time_grid(duration: float, sample_rate: float) -> tuple[float, ...]:
+    """Output times ``0, 1/rate, ..., duration`` [s]."""
+    if duration <= 0 or sample_rate <= 0:
+        raise InputError(f"duration ({duration:g} s) and sample rate ({sample_rate:g} Hz) must be positive")
+    n = int(round(duration * sample_rate))
+    return tuple(float(t) for t in np.linspace(0.0, n / sample_rate, n + 1))
+
+
+class QuarterCar:
+    """A quarter car with a damper law (:class:`NonlinearDamper` or :class:`LinearDamper`)."""
+
+    def __init__(self, vehicle: VehicleParameters | None = None, damper=None,
+                 settings: SolverSettings | None = None):
+        self.vehicle = vehicle if vehicle is not None else VehicleParameters()
+        self.damper = damper if damper is not None else NonlinearDamper()
+        self.settings = settings if settings is not None else SolverSettings(rtol=1e-7, atol=1e-8)
+        self.vehicle_values = np.array(list(flatten(self.vehicle).values()))
+
+    def symbolic(self, road: Road) -> SymbolicQuarterCar:
+        key = (self.damper.structure, road.structure)
+        return _cached(_SYMBOLIC, key, lambda: SymbolicQuarterCar(self.damper, road))
+
+    def parameter_vector(self, road: Road) -> np.ndarray:
+        return np.concatenate([self.vehicle_values, self.damper.values, road.values])
+
+    def simulate(self, road: Road, duration: float | None = None, sample_rate: float = 1000.0) -> QuarterCarResult:
+        """Response to ``road`` from rest over ``duration`` [s] (default: the road's end + 3 s for a
+        step or bump, the road's length otherwise), sampled at ``sample_rate`` [Hz]."""
+        if duration is None:
+            duration = road.end + 3.0 if road.transient else road.end
+        grid = time_grid(duration, sample_rate)
+        symbolic = self.symbolic(road)
+        t0 = _time.perf_counter()
+        key = (self.damper.structure, road.structure, grid, self.settings)
+        integrator = _cached(_INTEGRATORS, key, lambda: symbolic.integrator(grid, self.settings))
+        build = _time.perf_counter() - t0
+        p = self.parameter_vector(road)
+        t0 = _time.perf_counter()
+        try:
+            sol = integrator(x0=symbolic.initial(p), p=p)
+        except RuntimeError as err:
+            reason = str(err).strip().splitlines()[-1]
+            raise IntegratorError(f"{self.settings.method.upper()} failed on the quarter car "
+                                  f"({road.kind} road): {reason}") from None
+        wall = _time.perf_counter() - t0
+        z = np.asarray(sol["xf"])
+        time = np.asarray(grid)
+        out = np.asarray(symbolic.outputs.map(time.size)(z, time[None, :], p))
+        signals = {name: out[i] for i, name in enumerate(symbolic.output_names)}
+        work = {name: np.asarray(sol["qf"])[i] for i, name in enumerate(WORK_NAMES)}
+        return QuarterCarResult(time=time, signals=signals, work=work, road=road, vehicle=self.vehicle,
+                                damper=self.damper.describe(), integrator=self.settings.method,
+                                build_time_s=build, wall_time_s=wall)
+
+
+def linear_quarter_car(damping: float, rebound: float | None = None, vehicle: VehicleParameters | None = None,
+                       settings: SolverSettings | None = None) -> QuarterCar:
+    """A quarter car with a linear damper of ``damping`` [N s/m] (``rebound`` if asymmetric)."""
+    return QuarterCar(vehicle, LinearDamper(damping, rebound), settings)
+
+
+__all__ = ["QuarterCar", "LinearDamper", "NonlinearDamper", "linear_quarter_car", "quarter_car_equations"]
