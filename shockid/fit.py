@@ -1,0 +1,254 @@
+"""Parameter identification: FitProblem (sine loops, free parameters) -> least squares -> FitResult.
+
+Residual of test ``i`` at phase ``k``: ``sqrt(w_i / N_i) (F_model - F_measured) / max|F_measured|``,
+so every test counts by its weight whatever its force level or sample count, and the cost is the
+weighted sum of squared NRMSEs. The model runs single shooting from rest at mid-stroke, the
+start-up cycle discarded; the Jacobian comes from forward sensitivities (:mod:`fit_sensitivity`).
+
+Two solvers: ``"trf"`` (scipy's trust-region reflective least squares, Levenberg-Marquardt-like,
+with bounds) and ``"ipopt"`` (IPOPT with the Gauss-Newton Hessian ``J^T J``). An integrator
+failure at a trial point is counted and answered with a finite penalty residual.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .damper_params import DamperParameters
+from .errors import InputError, ShockidError
+from .fit_data import SineLoop
+from .fit_parameters import DEFAULT_FREE, FreeParameter, apply_free, resolve_free
+from .fit_sensitivity import loop_sensitivity
+from .params import flatten, with_values
+from .simulate import SolverSettings, _structure_template
+
+SOLVERS = ("trf", "ipopt")
+FAILURE_RESIDUAL = 10.0  # scaled residual per point when the integrator fails (10 x max force)
+
+
+@dataclass
+class FitProblem:
+    """What to fit: measured loops, the starting parameter set, free/fixed/per-test parameters."""
+
+    loops: list[SineLoop]
+    initial: DamperParameters = field(default_factory=DamperParameters)
+    free: tuple[str, ...] = DEFAULT_FREE
+    fixed: dict[str, float] = field(default_factory=dict)
+    per_test: tuple[str, ...] = ()
+    settings: SolverSettings = field(default_factory=lambda: SolverSettings(rtol=1e-7, atol=1e-9))
+    discard_cycles: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.loops:
+            raise InputError("a fit needs at least one test")
+        points = {loop.points for loop in self.loops}
+        if len(points) != 1:
+            raise InputError("all tests of a fit must be averaged on the same number of phase points")
+        self.start = with_values(self.initial, self.fixed)
+        self.free_parameters = tuple(resolve_free(self.start, self.free, self.per_test))
+        self.names = tuple(flatten(self.start))
+        self.base = np.array(list(flatten(self.start).values()))
+        self.template = _structure_template(self.start)
+        self.points = points.pop()
+        self._layout = self._theta_layout()
+
+    def _theta_layout(self) -> np.ndarray:
+        """Index into the global theta of each (test, free parameter): shared ones once, per-test ones per test."""
+        layout = np.zeros((len(self.loops), len(self.free_parameters)), dtype=int)
+        k = 0
+        for j, f in enumerate(self.free_parameters):
+            if f.per_test:
+                layout[:, j] = np.arange(k, k + len(self.loops))
+                k += len(self.loops)
+            else:
+                layout[:, j] = k
+                k += 1
+        return layout
+
+    @property
+    def theta_size(self) -> int:
+        return int(self._layout.max()) + 1 if self.free_parameters else 0
+
+    def theta_names(self) -> list[str]:
+        names = [""] * self.theta_size
+        for i, loop in enumerate(self.loops):
+            for j, f in enumerate(self.free_parameters):
+                names[self._layout[i, j]] = f"{f.name}@{loop.name}" if f.per_test else f.name
+        return names
+
+    def theta_parameter(self, k: int) -> FreeParameter:
+        j = int(np.argwhere(self._layout == k)[0, 1])
+        return self.free_parameters[j]
+
+    def theta_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        bounds = np.array([self.theta_parameter(k).theta_bounds() for k in range(self.theta_size)])
+        return bounds[:, 0], bounds[:, 1]
+
+    def theta_of(self, parameters: DamperParameters) -> np.ndarray:
+        """Scaled variables that reproduce ``parameters`` (shared values only)."""
+        flat = flatten(parameters)
+        names = list(flat)
+        theta = np.zeros(self.theta_size)
+        for k in range(self.theta_size):
+            f = self.theta_parameter(k)
+            value = flat[names[f.entries[0]]] / (self.base[f.entries[0]] if f.is_scale else 1.0)
+            theta[k] = f.theta(value)
+        return theta
+
+    # --- model evaluation -------------------------------------------------------------------
+    def _evaluator(self):
+        sens = loop_sensitivity(self.names, self.template, self.free_parameters, self.points,
+                                self.discard_cycles, self.settings)
+        return sens.batch(len(self.loops)) if len(self.loops) > 1 else sens.evaluate
+
+    def model_forces(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Model forces (points x tests) and their Jacobian (points x tests x theta)."""
+        local = theta[self._layout].T  # free x tests
+        amplitudes = np.array([[loop.amplitude for loop in self.loops]])
+        frequencies = np.array([[loop.frequency for loop in self.loops]])
+        force, jac = self._evaluator()(local, self.base, amplitudes, frequencies)
+        force = np.asarray(force).reshape(self.points, len(self.loops))
+        n = len(self.free_parameters)
+        jac = np.asarray(jac).reshape(self.points, len(self.loops), n) if n else np.zeros((self.points, len(self.loops), 0))
+        full = np.zeros((self.points, len(self.loops), self.theta_size))
+        for i in range(len(self.loops)):
+            for j in range(n):
+                full[:, i, self._layout[i, j]] += jac[:, i, j]
+        return force, full
+
+    def residual_weights(self) -> np.ndarray:
+        """Per-test factor ``sqrt(w / N) / max|F|`` of the residuals."""
+        return np.array([np.sqrt(loop.weight / loop.points) / np.max(np.abs(loop.force)) for loop in self.loops])
+
+    def parameters_at(self, theta: np.ndarray, test: int = 0) -> DamperParameters:
+        """The full parameter set at ``theta`` (per-test parameters as for ``test``)."""
+        values = np.array(apply_free(self.base, list(self.free_parameters), list(theta[self._layout[test]])),
+                          dtype=float)
+        return with_values(self.start, dict(zip(self.names, values)))
+
+
+class _Objective:
+    """Residuals and Jacobian with a one-point cache and failure accounting."""
+
+    def __init__(self, problem: FitProblem):
+        self.problem = problem
+        self.measured = np.column_stack([loop.force for loop in problem.loops])
+        self.weights = problem.residual_weights()
+        self.failures = 0
+        self.evaluations = 0
+        self._key = None
+
+    def evaluate(self, theta: np.ndarray):
+        key = theta.tobytes()
+        if key != self._key:
+            self.evaluations += 1
+            try:
+                force, jac = self.problem.model_forces(theta)
+                r = ((force - self.measured) * self.weights).T.ravel()
+                J = (jac * self.weights[None, :, None]).transpose(1, 0, 2).reshape(r.size, -1)
+                if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+                    raise RuntimeError("non-finite model output")
+            except RuntimeError:
+                self.failures += 1
+                r = np.full(self.measured.size, FAILURE_RESIDUAL)
+                J = np.zeros((r.size, theta.size))
+            self._key, self._value = key, (r, J)
+        return self._value
+
+    def residual(self, theta):
+        return self.evaluate(np.asarray(theta, dtype=float))[0]
+
+    def jacobian(self, theta):
+        return self.evaluate(np.asarray(theta, dtype=float))[1]
+
+
+def _solve_trf(objective: _Objective, theta0, lower, upper, max_iterations: int):
+    from scipy.optimize import least_squares
+
+    sol = least_squares(objective.residual, theta0, jac=objective.jacobian, bounds=(lower, upper),
+                        method="trf", x_scale="jac", ftol=1e-12, xtol=1e-10, gtol=1e-10,
+                        max_nfev=max_iterations)
+    return sol.x, sol.success and sol.status > 0, int(sol.nfev), sol.message
+
+
+def _solve_ipopt(objective: _Objective, theta0, lower, upper, max_iterations: int):
+    import casadi as ca
+
+    n = theta0.size
+
+    class Residual(ca.Callback):
+        """The least-squares objective with Gauss-Newton derivatives, as a CasADi black box."""
+
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.construct("gn_objective", {"enable_fd": False})
+
+        def get_n_in(self):
+            return 1
+
+        def get_n_out(self):
+            return 3
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(n, 1)
+
+        def get_sparsity_out(self, i):
+            return [ca.Sparsity.dense(1, 1), ca.Sparsity.dense(n, 1), ca.Sparsity.dense(n, n)][i]
+
+        def eval(self, args):
+            r, J = objective.evaluate(np.asarray(args[0]).ravel())
+            return [0.5 * float(r @ r), J.T @ r, J.T @ J]
+
+    black_box = Residual()
+    x = ca.MX.sym("theta", n)
+    p = ca.MX.sym("p", 0)
+    f, g, H = black_box(x)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 0)
+    options = {
+        "grad_f": ca.Function("grad_f", [x, p], [f, g]),
+        "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(lam_f * H)]),
+        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10, "ipopt.max_iter": max_iterations,
+        "ipopt.sb": "yes", "calc_lam_p": False, "calc_lam_x": False,
+    }
+    solver = ca.nlpsol("fit", "ipopt", {"x": x, "f": f}, options)
+    lbx = np.where(np.isfinite(lower), lower, -1e20)
+    ubx = np.where(np.isfinite(upper), upper, 1e20)
+    sol = solver(x0=np.clip(theta0, lbx, ubx), lbx=lbx, ubx=ubx)
+    stats = solver.stats()
+    return (np.asarray(sol["x"]).ravel(), bool(stats["success"]), int(stats.get("iter_count", 0)),
+            stats["return_status"])
+
+
+def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = None, multistart: int = 0,
+        seed: int = 0, max_iterations: int = 100):
+    """Solve ``problem``; ``multistart`` extra starts drawn (seeded) within +-30 % of the start."""
+    from .fit_result import FitResult
+
+    if method not in SOLVERS:
+        raise InputError(f"unknown fit method '{method}' (choose {' or '.join(SOLVERS)})")
+    lower, upper = problem.theta_bounds()
+    start = np.zeros(problem.theta_size) if theta0 is None else np.asarray(theta0, dtype=float)
+    starts = [start]
+    rng = np.random.default_rng(seed)
+    for _ in range(multistart):
+        starts.append(np.clip(start + rng.uniform(-0.3, 0.3, start.size), lower, upper))
+    solve = _solve_trf if method == "trf" else _solve_ipopt
+    objective = _Objective(problem)
+    t0 = time.perf_counter()
+    best = None
+    for s in starts:
+        try:
+            theta, converged, iterations, message = solve(objective, s, lower, upper, max_iterations)
+        except ShockidError:
+            raise
+        except Exception as err:  # a solver crash is reported, never propagated as a traceback
+            theta, converged, iterations, message = s, False, 0, f"solver failed: {err}"
+        cost = float(np.sum(objective.residual(theta) ** 2))
+        if best is None or cost < best[0]:
+            best = (cost, theta, converged, iterations, message)
+    _, theta, converged, iterations, message = best
+    wall = time.perf_counter() - t0
+    return FitResult.from_solution(problem, objective, theta, converged, iterations, str(message), wall, method)

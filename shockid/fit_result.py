@@ -1,0 +1,159 @@
+"""What a fit returns: estimates with standard errors, correlations, identifiability, per-test errors.
+
+Standard errors come from the linearised covariance ``s^2 (J^T J)^-1`` in the scaled variables,
+with ``s^2 = RSS / (m - n)`` the residual variance, mapped to physical units by the delta method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .damper_params import DamperParameters
+
+CORRELATION_WARNING = 0.95
+CONDITION_WARNING = 1e8
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted value with its standard error and the range it was allowed to move in."""
+
+    value: float
+    stderr: float
+    unit: str
+    initial: float
+    lower: float
+    upper: float
+
+    def as_dict(self) -> dict:
+        return {"value": self.value, "stderr": self.stderr, "unit": self.unit, "initial": self.initial,
+                "lower": self.lower, "upper": self.upper}
+
+
+@dataclass(frozen=True)
+class TestError:
+    """How well the fitted model reproduces one test (averaged loop at the phase grid)."""
+
+    name: str
+    file: str
+    nrmse: float
+    peak_error_compression_pct: float
+    peak_error_rebound_pct: float
+    amplitude: float
+    frequency: float
+    displacement: np.ndarray = field(repr=False)
+    velocity: np.ndarray = field(repr=False)
+    measured_force: np.ndarray = field(repr=False)
+    model_force: np.ndarray = field(repr=False)
+
+    def as_dict(self) -> dict:
+        return {"file": self.file or self.name, "nrmse": self.nrmse,
+                "peak_error_compression_pct": self.peak_error_compression_pct,
+                "peak_error_rebound_pct": self.peak_error_rebound_pct}
+
+
+def test_errors(loop, model_force) -> TestError:
+    """NRMSE (RMS force error / max |measured|) and peak-force errors [%] of one loop."""
+    measured = loop.force
+    scale = np.max(np.abs(measured))
+    nrmse = float(np.sqrt(np.mean((model_force - measured) ** 2)) / scale)
+
+    def peak_error(model_peak, measured_peak):
+        return float(100 * (model_peak - measured_peak) / abs(measured_peak)) if measured_peak else float("nan")
+
+    return TestError(
+        name=loop.name, file=loop.source, nrmse=nrmse,
+        peak_error_compression_pct=peak_error(np.max(model_force), np.max(measured)),
+        peak_error_rebound_pct=peak_error(-np.min(model_force), -np.min(measured)),
+        amplitude=loop.amplitude, frequency=loop.frequency, displacement=loop.displacement,
+        velocity=loop.velocity, measured_force=measured, model_force=np.asarray(model_force),
+    )
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`shockid.fit.fit` (see the module docstring for the statistics)."""
+
+    estimates: dict[str, Estimate]
+    theta: np.ndarray
+    theta_names: list[str]
+    covariance: np.ndarray  # of theta
+    correlation: np.ndarray
+    tests: list[TestError]
+    parameters: DamperParameters  # identified set (per-test values as for the first test)
+    converged: bool
+    message: str
+    iterations: int
+    evaluations: int
+    failed_evaluations: int
+    wall_time_s: float
+    method: str
+    free: tuple[str, ...]
+    per_test: tuple[str, ...]
+    warnings: list[str] = field(default_factory=list)
+    problem: object = field(default=None, repr=False)
+
+    @property
+    def status(self) -> str:
+        return "converged" if self.converged else "not converged"
+
+    @classmethod
+    def from_solution(cls, problem, objective, theta, converged, iterations, message, wall, method):
+        r, J = objective.evaluate(theta)
+        m, n = J.shape
+        rss = float(r @ r)
+        dof = max(m - n, 1)
+        jtj = J.T @ J
+        singular = np.linalg.svd(J, compute_uv=False) if n else np.zeros(0)
+        condition = float(singular[0] / singular[-1]) if n and singular[-1] > 0 else float("inf")
+        covariance = rss / dof * np.linalg.pinv(jtj) if n else np.zeros((0, 0))
+        theta_stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            correlation = covariance / np.outer(theta_stderr, theta_stderr)
+        correlation = np.nan_to_num(correlation)
+        names = problem.theta_names()
+        lower, upper = problem.theta_bounds()
+        warnings = []
+        if n and condition > CONDITION_WARNING:
+            warnings.append(f"J^T J is near-singular (condition number of J {condition:.2g}): "
+                            "some free parameters are not identifiable from these tests")
+        for a in range(n):
+            for b in range(a + 1, n):
+                if abs(correlation[a, b]) > CORRELATION_WARNING:
+                    warnings.append(f"{names[a]} and {names[b]} are correlated ({correlation[a, b]:+.3f}): "
+                                    "the tests cannot separate them")
+        estimates = {}
+        for k, name in enumerate(names):
+            f = problem.theta_parameter(k)
+            at_bound = (np.isfinite(lower[k]) and theta[k] - lower[k] < 1e-6) or upper[k] - theta[k] < 1e-6
+            if at_bound:
+                warnings.append(f"{name} is at a bound of its range [{f.lower:g}, {f.upper:g}] {f.unit}")
+            estimates[name] = Estimate(float(f.value(theta[k])), float(f.stderr(theta[k], theta_stderr[k])),
+                                       f.unit, float(f.reference), f.lower, f.upper)
+        if objective.failures:
+            warnings.append(f"the integrator failed at {objective.failures} trial point(s) (penalised)")
+        if not converged:
+            warnings.append(f"the fit did not converge: {message}")
+        force, _ = problem.model_forces(theta)
+        tests = [test_errors(loop, force[:, i]) for i, loop in enumerate(problem.loops)]
+        return cls(
+            estimates=estimates, theta=np.asarray(theta), theta_names=names, covariance=covariance,
+            correlation=correlation, tests=tests, parameters=problem.parameters_at(theta),
+            converged=converged, message=message, iterations=iterations, evaluations=objective.evaluations,
+            failed_evaluations=objective.failures, wall_time_s=wall, method=method,
+            free=tuple(problem.free), per_test=tuple(problem.per_test), warnings=warnings, problem=problem,
+        )
+
+    def summary(self) -> dict:
+        """The JSON summary of ``shockid fit --json``."""
+        return {
+            "status": self.status,
+            "parameters": {name: e.as_dict() for name, e in self.estimates.items()},
+            "tests": [t.as_dict() for t in self.tests],
+            "wall_time_s": self.wall_time_s,
+            "iterations": self.iterations,
+            "method": self.method,
+            "warnings": self.warnings,
+        }

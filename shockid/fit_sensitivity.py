@@ -1,0 +1,82 @@
+"""Sine-loop forces and their exact parameter sensitivities, integrated by CVODES/IDAS.
+
+The damper's states ``z`` are augmented with their forward sensitivities ``S = dz/dtheta``
+(variational equations ``dS/dtau = (df/dz) S + df/dtheta``, built symbolically in SX), so one
+integration returns the loop and its Jacobian with respect to the free parameters only. This is
+several times cheaper than differentiating the integrator through CasADi's generic AD, which
+seeds every entry of the full parameter vector.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .fit_parameters import FreeParameter, apply_free
+from .simulate import SolverSettings, _rig
+
+
+class LoopSensitivity:
+    """``evaluate(theta, base, amplitude, frequency) -> (force [N], dforce/dtheta)`` of one kept cycle.
+
+    The test is a sine ``x = A sin(2 pi tau)`` from rest at mid-stroke; ``discard_cycles`` are
+    simulated first and dropped; the kept cycle is sampled at phases ``k / points``.
+    """
+
+    def __init__(self, names, template, free: tuple[FreeParameter, ...], points: int, discard_cycles: int,
+                 settings: SolverSettings):
+        rig = _rig(names, template)
+        n = len(free)
+        theta = ca.SX.sym("theta", n)
+        base = ca.SX.sym("base", len(names))
+        amplitude, frequency, tau = ca.SX.sym("amplitude"), ca.SX.sym("frequency"), ca.SX.sym("tau")
+        p = ca.vertcat(*apply_free(base, list(free), [theta[i] for i in range(n)]))
+        velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
+        ode = ca.substitute(ca.substitute(rig.zdot, rig.v, velocity), rig.p, p) / frequency
+        sens = ca.SX.sym("S", rig.z.shape[0], n)
+        dsens = ca.mtimes(ca.jacobian(ode, rig.z), sens) + ca.jacobian(ode, theta)
+        dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(theta, base, amplitude, frequency),
+               "t": tau, "ode": ca.vertcat(ode, ca.vec(dsens))}
+        cycles = discard_cycles + 1
+        grid = np.linspace(0.0, cycles, cycles * points + 1)
+        self.integrator = ca.integrator("loop_sens", settings.method, dae, 0.0, grid, settings.casadi_options())
+
+        z0 = rig.initial(p)
+        self.initial = ca.Function("loop_x0", [theta, base], [ca.vertcat(z0, ca.vec(ca.jacobian(z0, theta)))])
+        force = rig.outputs(rig.z, rig.v, p)[0]
+        dforce = ca.mtimes(ca.jacobian(force, rig.z), sens) + ca.jacobian(force, theta)
+        self.output = ca.Function("loop_force", [ca.vertcat(rig.z, ca.vec(sens)), rig.v, theta, base],
+                                  [force, dforce])
+        self.points, self.discard_cycles, self.n = points, discard_cycles, n
+        self.evaluate = self._build_evaluate()
+
+    def _build_evaluate(self) -> ca.Function:
+        n, points = self.n, self.points
+        theta, base = ca.MX.sym("theta", n), ca.MX.sym("base", self.initial.size1_in(1))
+        amplitude, frequency = ca.MX.sym("amplitude"), ca.MX.sym("frequency")
+        sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(theta, base, amplitude, frequency))
+        start = self.discard_cycles * points
+        states = sol["xf"][:, start:start + points]
+        phase = ca.DM(np.arange(points) / points).T
+        velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * phase)
+        force, dforce = self.output.map(points)(states, velocity, theta, base)
+        jac = ca.reshape(dforce, n, points).T if n else ca.MX(points, 0)
+        return ca.Function("loop_eval", [theta, base, amplitude, frequency], [force.T, jac],
+                           ["theta", "base", "amplitude", "frequency"], ["force", "jacobian"])
+
+    def batch(self, count: int) -> ca.Function:
+        """The evaluation mapped over ``count`` tests on two threads (columns = tests)."""
+        return _batch(self, count)
+
+
+@lru_cache(maxsize=16)
+def _batch(loop: LoopSensitivity, count: int) -> ca.Function:
+    return loop.evaluate.map(count, "thread", 2)
+
+
+@lru_cache(maxsize=8)
+def loop_sensitivity(names, template, free, points, discard_cycles, settings) -> LoopSensitivity:
+    """Cached :class:`LoopSensitivity` (built once per structure, free set, grid and tolerances)."""
+    return LoopSensitivity(names, template, free, points, discard_cycles, settings)
