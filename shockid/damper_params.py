@@ -93,7 +93,7 @@ class DeflectionGap:
 class Friction:
     """Seal friction: smooth Coulomb law ``F_c tanh(v / v_t)``."""
 
-    coulomb_force: float = param(0.0, "N", 0.0, 5e3)
+    coulomb_force: float = param(0.0, "N", 0.0, 5e3, log=False)
     transition_velocity: float = param(5e-3, "m/s", 1e-5, 0.5)
 
 

@@ -44,15 +44,12 @@ class FitProblem:
     def __post_init__(self) -> None:
         if not self.loops:
             raise InputError("a fit needs at least one test")
-        points = {loop.points for loop in self.loops}
-        if len(points) != 1:
-            raise InputError("all tests of a fit must be averaged on the same number of phase points")
         self.start = with_values(self.initial, self.fixed)
         self.free_parameters = tuple(resolve_free(self.start, self.free, self.per_test))
         self.names = tuple(flatten(self.start))
         self.base = np.array(list(flatten(self.start).values()))
         self.template = _structure_template(self.start)
-        self.points = points.pop()
+        self._grids = [loop.model_grid() for loop in self.loops]
         self._layout = self._theta_layout()
 
     def _theta_layout(self) -> np.ndarray:
@@ -99,29 +96,23 @@ class FitProblem:
         return theta
 
     # --- model evaluation -------------------------------------------------------------------
-    def _evaluator(self):
-        sens = loop_sensitivity(self.names, self.template, self.free_parameters, self.points,
-                                self.discard_cycles, self.settings)
-        return sens.batch(len(self.loops)) if len(self.loops) > 1 else sens.evaluate
-
-    def model_forces(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Model forces (points x tests) and their Jacobian (points x tests x theta)."""
-        local = theta[self._layout].T  # free x tests
-        amplitudes = np.array([[loop.amplitude for loop in self.loops]])
-        frequencies = np.array([[loop.frequency for loop in self.loops]])
-        force, jac = self._evaluator()(local, self.base, amplitudes, frequencies)
-        force = np.asarray(force).reshape(self.points, len(self.loops))
-        n = len(self.free_parameters)
-        jac = np.asarray(jac).reshape(self.points, len(self.loops), n) if n else np.zeros((self.points, len(self.loops), 0))
-        full = np.zeros((self.points, len(self.loops), self.theta_size))
-        for i in range(len(self.loops)):
-            for j in range(n):
-                full[:, i, self._layout[i, j]] += jac[:, i, j]
-        return force, full
+    def model_forces(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per test: model force at each kept sample [N] and its Jacobian (samples x theta)."""
+        out = []
+        for i, (grid, inverse) in enumerate(self._grids):
+            loop = loop_sensitivity(self.names, self.template, self.free_parameters, grid,
+                                    self.discard_cycles, self.settings)
+            force, jac = loop.evaluate(theta[self._layout[i]], self.base,
+                                       self.loops[i].amplitude, self.loops[i].frequency)
+            force, jac = np.asarray(force).ravel()[inverse], np.asarray(jac)[inverse]
+            full = np.zeros((force.size, self.theta_size))
+            np.add.at(full.T, self._layout[i], jac.T)
+            out.append((force, full))
+        return out
 
     def residual_weights(self) -> np.ndarray:
         """Per-test factor ``sqrt(w / N) / max|F|`` of the residuals."""
-        return np.array([np.sqrt(loop.weight / loop.points) / np.max(np.abs(loop.force)) for loop in self.loops])
+        return np.array([np.sqrt(loop.weight / loop.samples) / np.max(np.abs(loop.force)) for loop in self.loops])
 
     def parameters_at(self, theta: np.ndarray, test: int = 0) -> DamperParameters:
         """The full parameter set at ``theta`` (per-test parameters as for ``test``)."""
@@ -135,7 +126,7 @@ class _Objective:
 
     def __init__(self, problem: FitProblem):
         self.problem = problem
-        self.measured = np.column_stack([loop.force for loop in problem.loops])
+        self.size = sum(loop.samples for loop in problem.loops)
         self.weights = problem.residual_weights()
         self.failures = 0
         self.evaluations = 0
@@ -146,14 +137,15 @@ class _Objective:
         if key != self._key:
             self.evaluations += 1
             try:
-                force, jac = self.problem.model_forces(theta)
-                r = ((force - self.measured) * self.weights).T.ravel()
-                J = (jac * self.weights[None, :, None]).transpose(1, 0, 2).reshape(r.size, -1)
+                parts = self.problem.model_forces(theta)
+                r = np.concatenate([(force - loop.force) * w for (force, _), loop, w
+                                    in zip(parts, self.problem.loops, self.weights)])
+                J = np.vstack([jac * w for (_, jac), w in zip(parts, self.weights)])
                 if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
                     raise RuntimeError("non-finite model output")
             except RuntimeError:
                 self.failures += 1
-                r = np.full(self.measured.size, FAILURE_RESIDUAL)
+                r = np.full(self.size, FAILURE_RESIDUAL)
                 J = np.zeros((r.size, theta.size))
             self._key, self._value = key, (r, J)
         return self._value
@@ -174,44 +166,60 @@ def _solve_trf(objective: _Objective, theta0, lower, upper, max_iterations: int)
     return sol.x, sol.success and sol.status > 0, int(sol.nfev), sol.message
 
 
+def _gauss_newton_callbacks(objective: _Objective, n: int):
+    """CasADi callbacks: objective 0.5 |r|^2 with gradient J^T r, and the Gauss-Newton Hessian J^T J."""
+    import casadi as ca
+
+    class Part(ca.Callback):
+        def __init__(self, name, n_in, shape, value):
+            ca.Callback.__init__(self)
+            self._n_in, self._shape, self._value = n_in, shape, value
+            self.construct(name, {"enable_fd": False})
+
+        def get_n_in(self):
+            return self._n_in
+
+        def get_n_out(self):
+            return 1
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(n, 1) if i == 0 else ca.Sparsity.dense(1, 1)
+
+        def get_sparsity_out(self, i):
+            return ca.Sparsity.dense(*self._shape)
+
+        def eval(self, args):
+            r, J = objective.evaluate(np.asarray(args[0]).ravel())
+            return [self._value(r, J)]
+
+    class Cost(Part):
+        def __init__(self):
+            self.gradient = Part("gn_gradient", 2, (1, n), lambda r, J: (J.T @ r)[None, :])
+            Part.__init__(self, "gn_cost", 1, (1, 1), lambda r, J: 0.5 * float(r @ r))
+
+        def has_jacobian(self):
+            return True
+
+        def get_jacobian(self, name, inames, onames, opts):
+            return self.gradient
+
+    hessian = Part("gn_hessian", 1, (n, n), lambda r, J: J.T @ J)
+    return Cost(), hessian
+
+
 def _solve_ipopt(objective: _Objective, theta0, lower, upper, max_iterations: int):
     import casadi as ca
 
     n = theta0.size
-
-    class Residual(ca.Callback):
-        """The least-squares objective with Gauss-Newton derivatives, as a CasADi black box."""
-
-        def __init__(self):
-            ca.Callback.__init__(self)
-            self.construct("gn_objective", {"enable_fd": False})
-
-        def get_n_in(self):
-            return 1
-
-        def get_n_out(self):
-            return 3
-
-        def get_sparsity_in(self, i):
-            return ca.Sparsity.dense(n, 1)
-
-        def get_sparsity_out(self, i):
-            return [ca.Sparsity.dense(1, 1), ca.Sparsity.dense(n, 1), ca.Sparsity.dense(n, n)][i]
-
-        def eval(self, args):
-            r, J = objective.evaluate(np.asarray(args[0]).ravel())
-            return [0.5 * float(r @ r), J.T @ r, J.T @ J]
-
-    black_box = Residual()
-    x = ca.MX.sym("theta", n)
-    p = ca.MX.sym("p", 0)
-    f, g, H = black_box(x)
+    cost, hessian = _gauss_newton_callbacks(objective, n)
+    x, p = ca.MX.sym("theta", n), ca.MX.sym("p", 0)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 0)
+    f = cost(x)
     options = {
-        "grad_f": ca.Function("grad_f", [x, p], [f, g]),
-        "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(lam_f * H)]),
+        "grad_f": ca.Function("grad_f", [x, p], [f, cost.gradient(x, f).T]),
+        "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [ca.triu(lam_f * hessian(x))]),
         "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-10, "ipopt.max_iter": max_iterations,
-        "ipopt.sb": "yes", "calc_lam_p": False, "calc_lam_x": False,
+        "ipopt.sb": "yes", "calc_lam_p": False,
     }
     solver = ca.nlpsol("fit", "ipopt", {"x": x, "f": f}, options)
     lbx = np.where(np.isfinite(lower), lower, -1e20)

@@ -1,9 +1,10 @@
-"""Measured sine tests prepared for fitting: phase-averaged force loops on the model's phase grid.
+"""Measured sine tests prepared for fitting: every sample placed at its phase of the ideal sine.
 
-A rig sine test ``x(t) = A sin(2 pi f t + phi) + c`` is reduced to one averaged cycle: the
-start-up cycle is dropped, every later sample gets its phase ``f t + phi / 2 pi`` (mod 1), and the
-force is averaged in ``points`` phase bins centred on ``k / points``. The model's sine
-``A sin(2 pi tau)`` is then compared bin by bin. Averaging over cycles also averages the noise.
+A rig sine test ``x(t) = A sin(2 pi f t + phi) + c`` is fitted by least squares; the start-up
+cycle is dropped, and every later sample gets its phase ``f t + phi / 2 pi`` (mod 1). The model's
+sine ``A sin(2 pi tau)`` is evaluated at exactly those phases (its output grid), so the fit compares
+sample by sample, with no interpolation or binning bias at the steep force reversals.
+Phase-binned averages are computed for plots and peak-force statistics only.
 """
 
 from __future__ import annotations
@@ -19,34 +20,42 @@ from .errors import InputError
 
 @dataclass(frozen=True)
 class SineLoop:
-    """One measured sine test as the fit sees it (SI, compression-positive)."""
+    """One measured sine test as the fit sees it (SI, compression-positive).
+
+    ``phase`` [cycles, 0-1), ``force`` [N] and ``displacement`` [m, re-centred] are the kept samples.
+    """
 
     name: str
     amplitude: float  # m
     frequency: float  # Hz
-    force: np.ndarray = field(repr=False)  # averaged force [N] at phase k / points
-    displacement: np.ndarray = field(repr=False)  # averaged displacement [m] at the same phases
+    phase: np.ndarray = field(repr=False)
+    force: np.ndarray = field(repr=False)
+    displacement: np.ndarray = field(repr=False)
     cycles_used: int = 0
     source: str = ""
     sha256: str = ""
     weight: float = 1.0
 
     @property
-    def points(self) -> int:
+    def samples(self) -> int:
         return int(self.force.size)
-
-    @property
-    def phase(self) -> np.ndarray:
-        return np.arange(self.points) / self.points
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """Velocity [m/s] of the ideal sine at the bin phases."""
-        return 2 * np.pi * self.frequency * self.amplitude * np.cos(2 * np.pi * self.phase)
 
     @property
     def peak_velocity(self) -> float:
         return 2 * np.pi * self.frequency * self.amplitude
+
+    def model_grid(self) -> tuple[tuple[float, ...], np.ndarray]:
+        """Distinct sample phases (sorted, the model's output grid) and each sample's index into them."""
+        grid, inverse = np.unique(np.round(self.phase, 12), return_inverse=True)
+        return tuple(float(g) for g in grid), inverse
+
+    def averaged(self, points: int = 100, values: np.ndarray | None = None) -> np.ndarray:
+        """Phase-binned mean of ``values`` (default: the measured force) at phases ``k / points``."""
+        values = self.force if values is None else values
+        bins = np.floor(self.phase * points + 0.5).astype(int) % points
+        counts = np.bincount(bins, minlength=points)
+        sums = np.bincount(bins, weights=values, minlength=points)
+        return np.divide(sums, counts, out=np.full(points, np.nan), where=counts > 0)
 
 
 def file_sha256(path: str | Path) -> str:
@@ -83,7 +92,7 @@ def fit_sine(time: np.ndarray, displacement: np.ndarray, name: str = "test") -> 
     return amplitude, f, phase - 2 * np.pi * f * time[0], float(c + displacement.mean())
 
 
-def prepare_sine_loop(time, displacement, force, *, name: str = "test", points: int = 100,
+def prepare_sine_loop(time, displacement, force, *, name: str = "test",
                       discard_cycles: int = 1, source: str = "", weight: float = 1.0) -> SineLoop:
     """Reduce a sine test's samples to a :class:`SineLoop` (see module docstring)."""
     time = np.asarray(time, dtype=float)
@@ -98,28 +107,10 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test", points: 
         raise InputError(f"{name}: fewer than {discard_cycles + 1} whole cycles "
                          f"({cycle_position[-1] - cycle_position[0]:.2f} found at {frequency:.3g} Hz)")
     keep &= cycle_position < start + whole_cycles
-    position = (cycle_position[keep] % 1.0) * points
-    bins = np.floor(position + 0.5).astype(int) % points
-    offset = position - np.round(position)  # phase offset of each sample from its bin centre [bins]
-    counts = np.bincount(bins, minlength=points)
-    if np.any(counts < 2):
-        raise InputError(f"{name}: too few samples per cycle for {points} phase bins "
-                         f"({keep.sum() / whole_cycles:.0f} samples per cycle, need {2 * points})")
-    mean_force = _bin_centre_values(bins, offset, force[keep], counts, points)
-    mean_x = _bin_centre_values(bins, offset, displacement[keep] - offset_x, counts, points)
+    if keep.sum() < 20 * whole_cycles:
+        raise InputError(f"{name}: too few samples per cycle ({keep.sum() / whole_cycles:.0f}; need 20)")
     sha = file_sha256(source) if source and Path(source).is_file() else ""
-    return SineLoop(name=name, amplitude=amplitude, frequency=frequency, force=mean_force,
-                    displacement=mean_x, cycles_used=whole_cycles, source=str(source), sha256=sha,
-                    weight=weight)
+    return SineLoop(name=name, amplitude=amplitude, frequency=frequency, phase=cycle_position[keep] % 1.0,
+                    force=force[keep], displacement=displacement[keep] - offset_x, cycles_used=whole_cycles,
+                    source=str(source), sha256=sha, weight=weight)
 
-
-def _bin_centre_values(bins, offset, values, counts, points) -> np.ndarray:
-    """Value at each bin centre by a local straight-line fit of the bin's samples (unbiased when the
-    samples are not centred in their bin, and averaging their noise)."""
-    mean_offset = np.bincount(bins, weights=offset, minlength=points) / counts
-    mean_value = np.bincount(bins, weights=values, minlength=points) / counts
-    d = offset - mean_offset[bins]
-    spread = np.bincount(bins, weights=d * d, minlength=points)
-    covariance = np.bincount(bins, weights=d * (values - mean_value[bins]), minlength=points)
-    slope = np.divide(covariance, spread, out=np.zeros(points), where=spread > 1e-12)
-    return mean_value - slope * mean_offset

@@ -28,6 +28,9 @@ DEFAULT_FREE = (
 )
 
 
+LOG_FLOOR = 1e-6  # lowest value / reference a log-space parameter may reach
+
+
 @dataclass(frozen=True)
 class FreeParameter:
     """One fitted quantity and how it maps to the flat parameter vector."""
@@ -58,8 +61,10 @@ class FreeParameter:
         return (value - self.reference) / self.scale
 
     def theta_bounds(self) -> tuple[float, float]:
-        lo = self.theta(self.lower) if (self.lower > 0 or not self.log) else -np.inf
-        return lo, self.theta(self.upper)
+        """Bounds of theta; a log parameter whose range starts at 0 stops at 1e-6 of its reference."""
+        if self.log:
+            return math.log(max(self.lower, LOG_FLOOR * self.reference) / self.reference), self.theta(self.upper)
+        return self.theta(self.lower), self.theta(self.upper)
 
     def stderr(self, theta: float, theta_stderr: float) -> float:
         """Standard error of the physical value from that of theta (linearised)."""

@@ -55,20 +55,24 @@ class TestError:
 
 
 def test_errors(loop, model_force) -> TestError:
-    """NRMSE (RMS force error / max |measured|) and peak-force errors [%] of one loop."""
+    """NRMSE (RMS force error over the samples / max |measured|) and peak-force errors [%].
+
+    Peaks are taken from the phase-binned averages of the loop, so that noise does not bias them.
+    """
     measured = loop.force
-    scale = np.max(np.abs(measured))
-    nrmse = float(np.sqrt(np.mean((model_force - measured) ** 2)) / scale)
+    nrmse = float(np.sqrt(np.mean((model_force - measured) ** 2)) / np.max(np.abs(measured)))
+    measured_avg, model_avg = loop.averaged(), loop.averaged(values=model_force)
 
     def peak_error(model_peak, measured_peak):
         return float(100 * (model_peak - measured_peak) / abs(measured_peak)) if measured_peak else float("nan")
 
     return TestError(
         name=loop.name, file=loop.source, nrmse=nrmse,
-        peak_error_compression_pct=peak_error(np.max(model_force), np.max(measured)),
-        peak_error_rebound_pct=peak_error(-np.min(model_force), -np.min(measured)),
+        peak_error_compression_pct=peak_error(np.nanmax(model_avg), np.nanmax(measured_avg)),
+        peak_error_rebound_pct=peak_error(-np.nanmin(model_avg), -np.nanmin(measured_avg)),
         amplitude=loop.amplitude, frequency=loop.frequency, displacement=loop.displacement,
-        velocity=loop.velocity, measured_force=measured, model_force=np.asarray(model_force),
+        velocity=loop.peak_velocity * np.cos(2 * np.pi * loop.phase), measured_force=measured,
+        model_force=np.asarray(model_force),
     )
 
 
@@ -136,8 +140,7 @@ class FitResult:
             warnings.append(f"the integrator failed at {objective.failures} trial point(s) (penalised)")
         if not converged:
             warnings.append(f"the fit did not converge: {message}")
-        force, _ = problem.model_forces(theta)
-        tests = [test_errors(loop, force[:, i]) for i, loop in enumerate(problem.loops)]
+        tests = [test_errors(loop, force) for loop, (force, _) in zip(problem.loops, problem.model_forces(theta))]
         return cls(
             estimates=estimates, theta=np.asarray(theta), theta_names=names, covariance=covariance,
             correlation=correlation, tests=tests, parameters=problem.parameters_at(theta),

@@ -22,11 +22,11 @@ class LoopSensitivity:
     """``evaluate(theta, base, amplitude, frequency) -> (force [N], dforce/dtheta)`` of one kept cycle.
 
     The test is a sine ``x = A sin(2 pi tau)`` from rest at mid-stroke; ``discard_cycles`` are
-    simulated first and dropped; the kept cycle is sampled at phases ``k / points``.
+    simulated first and dropped; the kept cycle is sampled at the given ``phases`` (sorted, in [0, 1)).
     """
 
-    def __init__(self, names, template, free: tuple[FreeParameter, ...], points: int, discard_cycles: int,
-                 settings: SolverSettings):
+    def __init__(self, names, template, free: tuple[FreeParameter, ...], phases: tuple[float, ...],
+                 discard_cycles: int, settings: SolverSettings):
         rig = _rig(names, template)
         n = len(free)
         theta = ca.SX.sym("theta", n)
@@ -39,8 +39,7 @@ class LoopSensitivity:
         dsens = ca.mtimes(ca.jacobian(ode, rig.z), sens) + ca.jacobian(ode, theta)
         dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(theta, base, amplitude, frequency),
                "t": tau, "ode": ca.vertcat(ode, ca.vec(dsens))}
-        cycles = discard_cycles + 1
-        grid = np.linspace(0.0, cycles, cycles * points + 1)
+        grid = [0.0, *(discard_cycles + np.asarray(phases))]
         self.integrator = ca.integrator("loop_sens", settings.method, dae, 0.0, grid, settings.casadi_options())
 
         z0 = rig.initial(p)
@@ -49,34 +48,24 @@ class LoopSensitivity:
         dforce = ca.mtimes(ca.jacobian(force, rig.z), sens) + ca.jacobian(force, theta)
         self.output = ca.Function("loop_force", [ca.vertcat(rig.z, ca.vec(sens)), rig.v, theta, base],
                                   [force, dforce])
-        self.points, self.discard_cycles, self.n = points, discard_cycles, n
+        self.phases, self.n = np.asarray(phases), n
         self.evaluate = self._build_evaluate()
 
     def _build_evaluate(self) -> ca.Function:
-        n, points = self.n, self.points
+        n, points = self.n, self.phases.size
         theta, base = ca.MX.sym("theta", n), ca.MX.sym("base", self.initial.size1_in(1))
         amplitude, frequency = ca.MX.sym("amplitude"), ca.MX.sym("frequency")
         sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(theta, base, amplitude, frequency))
-        start = self.discard_cycles * points
-        states = sol["xf"][:, start:start + points]
-        phase = ca.DM(np.arange(points) / points).T
+        states = sol["xf"][:, 1:]
+        phase = ca.DM(self.phases).T
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * phase)
         force, dforce = self.output.map(points)(states, velocity, theta, base)
         jac = ca.reshape(dforce, n, points).T if n else ca.MX(points, 0)
         return ca.Function("loop_eval", [theta, base, amplitude, frequency], [force.T, jac],
                            ["theta", "base", "amplitude", "frequency"], ["force", "jacobian"])
 
-    def batch(self, count: int) -> ca.Function:
-        """The evaluation mapped over ``count`` tests on two threads (columns = tests)."""
-        return _batch(self, count)
 
-
-@lru_cache(maxsize=16)
-def _batch(loop: LoopSensitivity, count: int) -> ca.Function:
-    return loop.evaluate.map(count, "thread", 2)
-
-
-@lru_cache(maxsize=8)
-def loop_sensitivity(names, template, free, points, discard_cycles, settings) -> LoopSensitivity:
-    """Cached :class:`LoopSensitivity` (built once per structure, free set, grid and tolerances)."""
-    return LoopSensitivity(names, template, free, points, discard_cycles, settings)
+@lru_cache(maxsize=64)
+def loop_sensitivity(names, template, free, phases, discard_cycles, settings) -> LoopSensitivity:
+    """Cached :class:`LoopSensitivity` (built once per structure, free set, phase grid and tolerances)."""
+    return LoopSensitivity(names, template, free, phases, discard_cycles, settings)
