@@ -54,13 +54,14 @@ def _register_params(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import cli_simulate
+    from . import cli_inspect, cli_simulate
 
     parser = _Parser(prog="shockid", description="Twin-tube damper models identified from rig data.")
     parser.add_argument("--version", action="version", version=f"shockid {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _register_params(sub)
     cli_simulate.register(sub)
+    cli_inspect.register(sub)
     return parser
 
 

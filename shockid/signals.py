@@ -1,0 +1,101 @@
+"""Signal processing of rig samples: dominant frequency, sine fits and a smoothing differentiator.
+
+Velocity from displacement uses a Savitzky-Golay filter (a cubic fitted by least squares in a
+sliding window, ``scipy.signal.savgol_filter``). The window is centred, so the derivative has no
+phase lag; it spans about 1/20 of the test period (at least 5 samples), over which a cubic follows
+a sine to within O((pi/20)^4), so the amplitude at the test frequency is kept to better than
+0.1 %, while noise far above it is suppressed. Samples with time jitter are resampled to a
+uniform grid (linear interpolation) before filtering and the result is interpolated back. In the
+first and last half window the cubic is evaluated off-centre (``mode='interp'``): no lag there
+either, but more noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WINDOW_PER_PERIOD = 1 / 20  # smoothing window as a share of the test period
+POLYORDER = 3
+
+
+@dataclass(frozen=True)
+class SineFit:
+    """``x(t) = offset + amplitude * sin(2 pi frequency (t - t0) + phase)`` fitted by least squares.
+
+    ``residual`` is the RMS misfit as a share of the amplitude (0 for a clean sine).
+    """
+
+    frequency: float  # Hz
+    amplitude: float  # units of x
+    phase: float  # rad, at t0
+    offset: float
+    t0: float  # s
+    residual: float
+
+    def phase_at(self, time: np.ndarray) -> np.ndarray:
+        """Unwrapped phase [rad] of the fitted sine at ``time``."""
+        return 2 * np.pi * self.frequency * (np.asarray(time) - self.t0) + self.phase
+
+
+def uniform(time: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` linearly interpolated to a uniform grid of as many samples over the same span."""
+    grid = np.linspace(time[0], time[-1], time.size)
+    return grid, np.interp(grid, time, values)
+
+
+def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
+    """Frequency [Hz] of the largest non-zero spectral peak (Hann window, 8x zero padding)."""
+    grid, xu = uniform(time, x)
+    dt = (grid[-1] - grid[0]) / (grid.size - 1)
+    n_fft = 8 * grid.size
+    spectrum = np.abs(np.fft.rfft((xu - xu.mean()) * np.hanning(xu.size), n_fft))
+    frequencies = np.fft.rfftfreq(n_fft, dt)
+    spectrum[frequencies < 0.5 / (grid[-1] - grid[0])] = 0.0  # below half a cycle per record
+    return float(frequencies[int(np.argmax(spectrum))])
+
+
+def _linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float):
+    omega = 2 * np.pi * frequency
+    basis = np.column_stack([np.sin(omega * (time - t0)), np.cos(omega * (time - t0)), np.ones_like(time)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return coef, float(np.sum((x - basis @ coef) ** 2))
+
+
+def fit_sine(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> SineFit:
+    """Least-squares sine through ``(time, x)``, frequency refined within +-0.5/duration of ``guess``."""
+    from scipy.optimize import minimize_scalar
+
+    half_width = 0.5 / (time[-1] - time[0])
+    low, high = max(guess - half_width, 0.5 * guess), guess + half_width
+    best = minimize_scalar(lambda f: _linear_sine(time, x, f, t0)[1], bounds=(low, high),
+                           method="bounded", options={"xatol": 1e-10 * guess})
+    frequency = float(best.x)
+    (a, b, offset), rss = _linear_sine(time, x, frequency, t0)
+    amplitude = float(np.hypot(a, b))
+    residual = float(np.sqrt(rss / x.size) / amplitude) if amplitude > 0 else float("inf")
+    return SineFit(frequency, amplitude, float(np.arctan2(b, a)), float(offset), t0, residual)
+
+
+def window_samples(sample_interval: float, frequency: float, share: float = WINDOW_PER_PERIOD) -> int:
+    """Odd window length [samples] spanning ``share`` of a period, at least ``POLYORDER + 2``."""
+    n = int(round(share / (frequency * sample_interval)))
+    n = max(n, POLYORDER + 2)
+    return n if n % 2 else n + 1
+
+
+def smooth(time: np.ndarray, values: np.ndarray, frequency: float, deriv: int = 0) -> np.ndarray:
+    """Savitzky-Golay smoothed ``values`` (``deriv=0``) or their time derivative (``deriv=1``).
+
+    Centred window of about 1/20 period (no phase lag); see the module docstring.
+    """
+    from scipy.signal import savgol_filter
+
+    grid, vu = uniform(time, values)
+    dt = (grid[-1] - grid[0]) / (grid.size - 1)
+    window = min(window_samples(dt, frequency), grid.size if grid.size % 2 else grid.size - 1)
+    if window <= POLYORDER:
+        raise ValueError("too few samples to smooth")  # callers check the sample count first
+    filtered = savgol_filter(vu, window, POLYORDER, deriv=deriv, delta=dt, mode="interp")
+    return np.interp(time, grid, filtered)
