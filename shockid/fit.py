@@ -121,6 +121,25 @@ class FitProblem:
         return with_values(self.start, dict(zip(self.names, values)))
 
 
+def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
+                discard_cycles: int = 1) -> list[np.ndarray]:
+    """Model force [N] at every kept sample of each loop, by a plain integration (no sensitivities).
+
+    ``parameters`` is one :class:`DamperParameters` or one per loop. Deterministic for given
+    inputs: a saved model reproduces these numbers exactly.
+    """
+    per_loop = parameters if isinstance(parameters, (list, tuple)) else [parameters] * len(loops)
+    forces = []
+    for loop, params in zip(loops, per_loop):
+        flat = flatten(params)
+        names, base, template = tuple(flat), np.array(list(flat.values())), _structure_template(params)
+        grid, inverse = loop.model_grid()
+        model = loop_sensitivity(names, template, (), grid, discard_cycles, settings)
+        force, _ = model.evaluate(np.zeros(0), base, loop.amplitude, loop.frequency)
+        forces.append(np.asarray(force).ravel()[inverse])
+    return forces
+
+
 class _Objective:
     """Residuals and Jacobian with a one-point cache and failure accounting."""
 

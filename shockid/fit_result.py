@@ -140,10 +140,15 @@ class FitResult:
             warnings.append(f"the integrator failed at {objective.failures} trial point(s) (penalised)")
         if not converged:
             warnings.append(f"the fit did not converge: {message}")
-        tests = [test_errors(loop, force) for loop, (force, _) in zip(problem.loops, problem.model_forces(theta))]
+        from .fit import loop_forces
+
+        identified = problem.parameters_at(theta)
+        per_test = [problem.parameters_at(theta, i) for i in range(len(problem.loops))]
+        forces = loop_forces(per_test, problem.loops, problem.settings, problem.discard_cycles)
+        tests = [test_errors(loop, force) for loop, force in zip(problem.loops, forces)]
         return cls(
             estimates=estimates, theta=np.asarray(theta), theta_names=names, covariance=covariance,
-            correlation=correlation, tests=tests, parameters=problem.parameters_at(theta),
+            correlation=correlation, tests=tests, parameters=identified,
             converged=converged, message=message, iterations=iterations, evaluations=objective.evaluations,
             failed_evaluations=objective.failures, wall_time_s=wall, method=method,
             free=tuple(problem.free), per_test=tuple(problem.per_test), warnings=warnings, problem=problem,
