@@ -119,25 +119,24 @@ def _local_value(time: np.ndarray, values: np.ndarray, at: float, half_width: fl
 def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analysis: CycleAnalysis) -> list[PeakPoint]:
     """Compression and rebound :class:`PeakPoint` of every kept cycle.
 
-    The velocity peaks where the fitted displacement sine crosses its mean (phase 0 and pi);
-    velocity and force there come from a local quadratic fit over +-1/40 period, and the peak force
-    is the extreme of the smoothed force over the half cycle.
+    The velocity peaks where the fitted displacement sine crosses its mean (phase 0 and pi); a
+    cycle owns the peaks from its start (less 1 % of a period) to its end. Velocity and force at a
+    peak come from a local quadratic fit over +-1/40 period; the peak force is the extreme of the
+    smoothed force over the half cycle centred on the velocity peak.
     """
     period = 1 / analysis.frequency
     smoothed = smooth(time, force, analysis.frequency)
     points = []
     for k in analysis.kept:
-        a, b = analysis.bounds[k]
-        phase = analysis.sine.phase_at(time[a:b])
-        for direction, centre in (("compression", 0.0), ("rebound", np.pi)):
-            turns = np.ceil((phase[0] - centre) / (2 * np.pi))
-            at = time[a] + (centre + 2 * np.pi * turns - phase[0]) / (2 * np.pi * analysis.frequency)
-            half = np.cos(phase - centre) > 0  # the half cycle around this velocity peak
+        start = analysis.sine.phase_at(time[analysis.bounds[k][0]]) / (2 * np.pi)  # in cycles
+        for direction, centre in (("compression", 0.0), ("rebound", 0.5)):
+            at = time[analysis.bounds[k][0]] + (np.ceil(start - centre - 0.01) + centre - start) * period
+            half = np.abs(time - at) < period / 4
             extreme = np.max if direction == "compression" else np.min
             points.append(PeakPoint(
                 cycle=k, direction=direction,
                 velocity=_local_value(time, velocity, at, PEAK_WINDOW * period),
                 force_at_peak_velocity=_local_value(time, force, at, PEAK_WINDOW * period),
-                peak_force=float(extreme(smoothed[a:b][half])) if np.any(half) else float("nan"),
+                peak_force=float(extreme(smoothed[half])) if np.any(half) else float("nan"),
             ))
     return points

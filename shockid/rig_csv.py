@@ -69,13 +69,14 @@ def read_rig_file(path: str | Path, columns: str | None = None, sign: str | None
 
 def read_rig_series(paths_or_folder, columns: str | None = None, sign: str | None = None,
                     **options) -> list[Measurement]:
-    """Read several rig files, or every ``.csv/.tsv/.txt/.dat`` file of a folder (natural order)."""
+    """Read several rig files, or every ``.csv/.tsv/.txt/.dat`` file in a folder and its subfolders
+    (in natural order: ``2Hz`` before ``10Hz``); options as for :func:`read_rig_file`."""
     items = [paths_or_folder] if isinstance(paths_or_folder, (str, Path)) else list(paths_or_folder)
     files: list[Path] = []
     for item in map(Path, items):
         if item.is_dir():
-            inside = sorted((p for p in item.iterdir() if p.is_file() and p.suffix.lower() in RIG_FILE_SUFFIXES),
-                            key=_natural_key)
+            inside = sorted((p for p in item.rglob("*") if p.is_file() and p.suffix.lower() in RIG_FILE_SUFFIXES),
+                            key=lambda p: _natural_key(p.relative_to(item)))
             if not inside:
                 raise InputError(f"{item}: no rig files ({', '.join(RIG_FILE_SUFFIXES)}) in this folder")
             files.extend(inside)
@@ -87,7 +88,7 @@ def read_rig_series(paths_or_folder, columns: str | None = None, sign: str | Non
 
 
 def _natural_key(path: Path) -> list:
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+    return [[int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", part)] for part in path.parts]
 
 
 def _check_sign(sign: str | None) -> str | None:
