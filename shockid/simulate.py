@@ -25,21 +25,38 @@ from .results import SimulationResult, VelocitySweepResult
 INTEGRATORS = ("cvodes", "idas")
 
 
+# compile the model's functions to C with the system compiler (gcc): ~1.7x faster integration,
+# ~0.5 s more to build each integrator
+JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
+WORK_SCALE = 100.0  # J: scale of the work state that carries the integral of F v dt
+
+
 @dataclass(frozen=True)
 class SolverSettings:
-    """Integrator choice and tolerances (``abstol`` applies to the scaled states: cm, MPa, cm^3)."""
+    """Integrator choice and tolerances (``abstol`` applies to the scaled states: cm, MPa, cm^3, hJ).
+
+    ``jit`` compiles the model to C before integrating (opt-in: it adds ~0.5 s to every build).
+    """
 
     method: str = "cvodes"
     rtol: float = 1e-6
     atol: float = 1e-8
     max_steps: int = 20000
+    jit: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in INTEGRATORS:
             raise InputError(f"unknown integrator '{self.method}' (choose {' or '.join(INTEGRATORS)})")
+        for name in ("rtol", "atol"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0 < value < 1):
+                raise InputError(f"integrator {name} = {value!r} must be a number between 0 and 1")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise InputError(f"integrator max_steps = {self.max_steps!r} must be a positive integer")
 
     def casadi_options(self) -> dict:
-        return {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": self.max_steps}
+        options = {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": self.max_steps}
+        return {**options, **JIT_OPTIONS} if self.jit else options
 
 
 class SymbolicRig:
@@ -69,15 +86,32 @@ class SymbolicRig:
         amplitude, frequency = ca.SX.sym("amplitude"), ca.SX.sym("frequency")
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
         ode = ca.substitute(self.zdot, self.v, velocity) / frequency
-        quad = ca.substitute(self.power, self.v, velocity) / frequency
-        dae = {"x": self.z, "p": ca.vertcat(self.p, amplitude, frequency), "t": tau, "ode": ode, "quad": quad}
+        power = ca.substitute(self.power, self.v, velocity) / frequency
         grid = np.linspace(0.0, cycles, cycles * points_per_cycle + 1)
-        return ca.integrator("sine", settings.method, dae, 0.0, grid, settings.casadi_options())
+        return self._integrator("sine", settings, {"p": ca.vertcat(self.p, amplitude, frequency), "t": tau},
+                                ode, power, 0.0, grid)
 
     def series_integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
         """Integrator on a sample grid with the velocity piecewise constant (control ``u``)."""
-        dae = {"x": self.z, "p": self.p, "u": self.v, "ode": self.zdot, "quad": self.power}
-        return ca.integrator("series", settings.method, dae, grid[0], list(grid), settings.casadi_options())
+        return self._integrator("series", settings, {"p": self.p, "u": self.v}, self.zdot, self.power,
+                                grid[0], list(grid))
+
+    def _integrator(self, name, settings, inputs, ode, power, t0, grid) -> ca.Function:
+        """``name(x0, p[, u]) -> (xf, qf)``: states and the work integral ``qf`` on the grid.
+
+        The work rides along as a fifth state (of scale :data:`WORK_SCALE`) rather than a CVODES
+        quadrature: the same integral, but a third cheaper to integrate (one model call per step
+        fewer). The returned function has the layout of a CasADi integrator with a quadrature.
+        """
+        work = ca.SX.sym("work")
+        dae = {"x": ca.vertcat(self.z, work), "ode": ca.vertcat(ode, power / WORK_SCALE), **inputs}
+        integrator = ca.integrator(f"{name}_states", settings.method, dae, t0, grid, settings.casadi_options())
+        n = self.z.shape[0]
+        x0 = ca.MX.sym("x0", n)
+        args = {key: ca.MX.sym(key, integrator.sparsity_in(key)) for key in inputs if key != "t"}
+        sol = integrator(x0=ca.vertcat(x0, 0), **args)
+        return ca.Function(name, [x0, *args.values()], [sol["xf"][:n, :], sol["xf"][n, :] * WORK_SCALE],
+                           ["x0", *args], ["xf", "qf"])
 
 
 @lru_cache(maxsize=8)
