@@ -39,16 +39,16 @@ OUTPUT_NAMES = (
 )
 
 
-def quarter_car_equations(t, state, vehicle, law, damper_vector, road: Road, road_vector):
+def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector):
     """``(rates, outputs, powers)`` of the quarter car in SI, for numbers or CasADi symbols.
 
-    ``state = [x1, v1, x2, v2, *damper internal states]``; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``;
-    ``powers`` = road power on the tyre, power absorbed by the damper, tyre damping power [W].
+    ``state = [x1, v1, x2, v2, *damper internal states]``; road height ``xo`` [m] and velocity
+    ``vo`` [m/s]; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``; ``powers`` = road power on the tyre, power
+    absorbed by the damper, tyre damping power [W].
     """
     ms, mu, ks, kt, ct = (vehicle[i] for i in range(5))
     x1, v1, x2, v2 = state[:4]
     internal = list(state[4:])
-    xo, vo = road.profile(t, road_vector)
     stroke, stroke_velocity = x1 - x2, v1 - v2
     force, internal_rates, damper_outputs = law.force_and_rates(stroke, stroke_velocity, internal, damper_vector)
     static_force, _, _ = law.force_and_rates(0.0, 0.0, law.initial_internal(damper_vector), damper_vector)
@@ -83,10 +83,14 @@ class SymbolicQuarterCar:
         self.p = ca.SX.sym("p", n_v + n_d + n_r)
         vehicle, damper, road_p = self.p[:n_v], self.p[n_v:n_v + n_d], self.p[n_v + n_d:]
         state = [self.z[i] * s for i, s in enumerate(self.scales)]
-        rates, outputs, powers = quarter_car_equations(self.t, state, vehicle, law, damper, road, road_p)
+        xo, vo = road.profile(self.t, road_p)
+        rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper)
         self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
         self.quad = ca.vertcat(*powers)
-        self.outputs = ca.Function("outputs", [self.z, self.t, self.p],
+        # outputs take the road as inputs (sampled in numpy): no road parameters in the map
+        xo_in, vo_in, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
+        _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:])
+        self.outputs = ca.Function("outputs", [self.z, xo_in, vo_in, pv],
                                    [ca.vertcat(*[outputs[k] for k in self.output_names])])
         internal0 = law.initial_internal(damper)
         z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)]
@@ -157,7 +161,9 @@ class QuarterCar:
         wall = _time.perf_counter() - t0
         z = np.asarray(sol["xf"])
         time = np.asarray(grid)
-        out = np.asarray(symbolic.outputs.map(time.size)(z, time[None, :], p))
+        xo, vo = road.sample(time)
+        p_car = p[:p.size - road.values.size]
+        out = np.asarray(symbolic.outputs.map(time.size)(z, xo[None, :], vo[None, :], p_car))
         signals = {name: out[i] for i, name in enumerate(symbolic.output_names)}
         work = {name: np.asarray(sol["qf"])[i] for i, name in enumerate(WORK_NAMES)}
         return QuarterCarResult(time=time, signals=signals, work=work, road=road, vehicle=self.vehicle,

@@ -29,7 +29,7 @@ ISO8608_GD0 = {  # m^3, displacement PSD Gd(n0) of the class (geometric mean of 
     "E": 4096e-6, "F": 16384e-6, "G": 65536e-6, "H": 262144e-6,
 }
 ISO8608_BAND = (0.011, 2.83)  # cycle/m, spatial frequency range of the standard
-MAX_COMPONENTS = 5000
+MAX_COMPONENTS = 5000  # lines of a random road (cost grows with them)
 
 
 def _is_symbolic(x) -> bool:
@@ -50,8 +50,11 @@ def _cos(x):
     return ca.cos(x) if _is_symbolic(x) else np.cos(x)
 
 
-def _dot(a, b):
-    return ca.dot(a, b) if _is_symbolic(a) or _is_symbolic(b) else float(np.dot(a, b))
+def _sum_lines(weights, lines):
+    """``sum_k weights_k lines_k``; numpy ``lines`` may carry times in a leading axis."""
+    if _is_symbolic(weights) or _is_symbolic(lines):
+        return ca.dot(weights, lines)
+    return np.asarray(lines) @ np.asarray(weights)
 
 
 def smooth_ramp(t, start, duration):
@@ -87,9 +90,10 @@ class Road:
         raise NotImplementedError
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Height [m] and velocity [m/s] at the times ``t`` [s] (numpy)."""
-        pairs = [self.profile(float(ti), self.values) for ti in np.asarray(t, dtype=float)]
-        return np.array([h for h, _ in pairs], dtype=float), np.array([v for _, v in pairs], dtype=float)
+        """Height [m] and velocity [m/s] at the times ``t`` [s] (numpy, vectorised)."""
+        t = np.asarray(t, dtype=float)
+        height, velocity = self.profile(t, self.values)
+        return np.broadcast_to(height, t.shape).astype(float), np.broadcast_to(velocity, t.shape).astype(float)
 
 
 class Step(Road):
@@ -158,8 +162,9 @@ class SumOfSines(Road):
         n = (vector.shape[0] if hasattr(vector, "shape") else len(vector)) // 3
         fade, omega, amp, phase = vector[0], vector[1:n + 1], vector[n + 1:2 * n + 1], vector[2 * n + 1:3 * n + 1]
         w, dw = smooth_ramp(t, 0.0, fade)
-        arg = omega * t + phase
-        return w * _dot(amp, _sin(arg)), dw * _dot(amp, _sin(arg)) + w * _dot(amp * omega, _cos(arg))
+        arg = (omega * t if _is_symbolic(t) or _is_symbolic(vector) else np.multiply.outer(t, omega)) + phase
+        height = _sum_lines(amp, _sin(arg))
+        return w * height, dw * height + w * _sum_lines(amp * omega, _cos(arg))
 
 
 def sine(amplitude: float, frequency: float, duration: float = 5.0, fade: float = 0.5) -> SumOfSines:
@@ -176,28 +181,31 @@ def iso8608_psd(n, road_class: str):
     return ISO8608_GD0[road_class] * (np.asarray(n, dtype=float) / ISO8608_N0) ** -2
 
 
-def iso8608(road_class: str, speed: float, length: float, seed: int, fade: float = 1.0,
-            band: tuple[float, float] = ISO8608_BAND) -> SumOfSines:
+def iso8608(road_class: str, speed: float, length: float, seed: int, components: int = 300,
+            fade: float = 1.0, band: tuple[float, float] = ISO8608_BAND) -> SumOfSines:
     """ISO 8608 random road of class A-H: ``length`` [m] at ``speed`` [m/s], phases drawn with ``seed``.
 
-    Sum of sines at the spatial frequencies ``k / length`` inside ``band`` (so the profile is
-    periodic over the road), amplitudes ``sqrt(2 Gd(n_k) dn)``, uniform random phases. Above
-    :data:`MAX_COMPONENTS` lines the spacing widens (the profile then repeats within the length).
+    Sum of ``components`` sines: the band (cycle/m) is cut into geometrically equal sub-bands, each
+    represented by a line at its geometric centre carrying the sub-band's exact PSD power
+    ``Gd(n0) n0^2 (1/n_lo - 1/n_hi)``, with a uniform random phase. Geometric lines do not make the
+    profile repeat; their relative spacing (2 % for 300 lines) is far finer than a suspension mode.
     """
     road_class = str(road_class).upper()
     if road_class not in ISO8608_GD0:
         raise InputError(f"ISO 8608 class '{road_class}' unknown (choose one of {', '.join(ISO8608_GD0)})")
     if speed <= 0 or length <= 0:
         raise InputError(f"ISO 8608 road: speed ({speed:g} m/s) and length ({length:g} m) must be positive")
-    dn = max(1.0 / length, (band[1] - band[0]) / MAX_COMPONENTS)
-    n = np.arange(math.ceil(band[0] / dn), math.floor(band[1] / dn) + 1) * dn
-    if n.size < 2:
-        raise InputError(f"ISO 8608 road of {length:g} m is too short for the band {band[0]}-{band[1]} cycle/m")
+    if components < 2:
+        raise InputError(f"ISO 8608 road: components = {components} must be at least 2")
+    if components > MAX_COMPONENTS:
+        raise InputError(f"ISO 8608 road: components = {components} is above the limit of {MAX_COMPONENTS}")
+    edges = np.geomspace(band[0], band[1], components + 1)
+    n = np.sqrt(edges[:-1] * edges[1:])
+    power = ISO8608_GD0[road_class] * ISO8608_N0 ** 2 * (1 / edges[:-1] - 1 / edges[1:])  # m^2 per sub-band
     rng = np.random.default_rng(seed)
-    amplitudes = np.sqrt(2 * iso8608_psd(n, road_class) * dn)
-    road = SumOfSines(amplitudes, 2 * math.pi * n * speed, rng.uniform(0, 2 * math.pi, n.size),
+    road = SumOfSines(np.sqrt(2 * power), 2 * math.pi * n * speed, rng.uniform(0, 2 * math.pi, n.size),
                       fade, length / speed)
-    road.kind, road.road_class, road.speed, road.spacing = "iso8608", road_class, float(speed), dn
+    road.kind, road.road_class, road.speed, road.length = "iso8608", road_class, float(speed), float(length)
     return road
 
 
@@ -225,6 +233,5 @@ class SampledProfile(Road):
         if _is_symbolic(t) or _is_symbolic(vector):
             tc = ca.fmin(ca.fmax(t, times[0]), times[n - 1])
             return ca.pw_lin(tc, times, heights), ca.pw_const(t, times, ca.vertcat(0, *slopes, 0))
-        height = float(np.interp(t, times, heights))
-        index = int(np.searchsorted(times, t, side="right"))
-        return height, float(np.concatenate([[0.0], slopes, [0.0]])[index])
+        index = np.searchsorted(times, t, side="right")
+        return np.interp(t, times, heights), np.concatenate([[0.0], slopes, [0.0]])[index]
