@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from . import cli_quarter_car
+
 
 def register(sub) -> None:
     simulate = sub.add_parser("simulate", help="simulate rig tests or vehicle responses")
@@ -24,6 +26,7 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="write CSV time histories and plots to DIR")
     p.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
     p.set_defaults(func=run_damper)
+    cli_quarter_car.register(targets)
 
 
 def _describe_sine(summary: dict) -> str:
