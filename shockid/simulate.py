@@ -26,7 +26,7 @@ INTEGRATORS = ("cvodes", "idas")
 
 
 # compile the model's functions to C with the system compiler (gcc): ~1.7x faster integration,
-# ~0.5 s more to build each integrator
+# ~0.5 s more to build each integrator (CasADi writes, then removes, temporary files in the cwd)
 JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
 WORK_SCALE = 100.0  # J: scale of the work state that carries the integral of F v dt
 

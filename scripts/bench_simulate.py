@@ -1,0 +1,153 @@
+"""Benchmark: milliseconds per simulated cycle of a sine rig test, CasADi (CVODES, IDAS) vs scipy BDF.
+
+The test is the CLI's ``shockid simulate damper --sine 50mm 2Hz``: the bundled damper, amplitude
+50 mm at 2 Hz, one discarded start-up cycle and two kept ones, 200 samples per cycle, rtol 1e-6
+and atol 1e-8 on the scaled states. scipy's ``solve_ivp(method="BDF")`` integrates the same
+equations (``TwinTubeDamper.equations`` evaluated with numpy floats), on the same scaled states,
+with the same tolerances and its own finite-difference Jacobian. Build time (graph, integrator,
+compilation) is measured apart from integration time; CasADi timings are the best of
+``--repeats`` runs. Usage::
+
+    python scripts/bench_simulate.py [--json] [--repeats 20] [--amplitude 0.05] [--frequency 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import warnings
+
+import numpy as np
+
+from shockid.damper import STATE_SCALES, TwinTubeDamper
+from shockid.damper_params import default_damper
+from shockid.params import flatten
+from shockid.simulate import WORK_SCALE, DamperRig, SolverSettings, SymbolicRig
+
+RTOL, ATOL = 1e-6, 1e-8
+KEPT, DISCARD, POINTS = 2, 1, 200
+CASADI_CASES = (("cvodes", False), ("cvodes", True), ("idas", False), ("idas", True))
+
+
+def casadi_case(method: str, jit: bool, amplitude: float, frequency: float, repeats: int) -> dict:
+    """Build once (timed), then integrate ``repeats`` times through the public :class:`DamperRig`."""
+    rig = DamperRig(default_damper(), SolverSettings(method=method, rtol=RTOL, atol=ATOL, jit=jit))
+    first = rig.sine(amplitude, frequency, cycles=KEPT, discard_cycles=DISCARD, points_per_cycle=POINTS)
+    walls = [rig.sine(amplitude, frequency, cycles=KEPT, discard_cycles=DISCARD,
+                      points_per_cycle=POINTS).wall_time_s for _ in range(repeats)]
+    return {
+        "name": f"casadi {method}" + (" jit" if jit else ""),
+        "build_s": first.build_time_s,
+        "ms_per_cycle": min(walls) / (KEPT + DISCARD) * 1e3,
+        "ms_per_cycle_median": float(np.median(walls)) / (KEPT + DISCARD) * 1e3,
+        "peak_compression_force_N": first.peak_compression_force,
+        "peak_rebound_force_N": first.peak_rebound_force,
+        "energy_per_cycle_J": first.energy_per_cycle,
+    }
+
+
+def scipy_bdf_case(amplitude: float, frequency: float) -> dict:
+    """The same scaled equations (states and the work state) with a numpy right-hand side."""
+    from scipy.integrate import solve_ivp
+
+    params = default_damper()
+    model, values = TwinTubeDamper(params), np.array(list(flatten(params).values()))
+    scales = np.array(STATE_SCALES)
+    omega = 2 * math.pi * frequency * amplitude
+
+    def rhs(tau, y):
+        velocity = omega * math.cos(2 * math.pi * tau)
+        rates, outputs = model.equations(list(y[:4] * scales), velocity, values)
+        return np.append(np.array(rates, dtype=float) / scales, outputs["force"] * velocity / WORK_SCALE) / frequency
+
+    cycles = KEPT + DISCARD
+    grid = np.linspace(0.0, cycles, cycles * POINTS + 1)
+    y0 = np.append(np.array(model.initial_state(values), dtype=float) / scales, 0.0)
+    start = time.perf_counter()
+    sol = solve_ivp(rhs, (0.0, cycles), y0, method="BDF", t_eval=grid, rtol=RTOL, atol=ATOL)
+    wall = time.perf_counter() - start
+    if not sol.success:
+        raise RuntimeError(f"scipy BDF failed: {sol.message}")
+    keep = grid >= DISCARD - 1e-12
+    force = np.array([model.equations(list(y[:4] * scales), omega * math.cos(2 * math.pi * tau), values)[1]["force"]
+                      for tau, y in zip(grid[keep], sol.y.T[keep])])
+    work = sol.y[4, keep] * WORK_SCALE
+    return {
+        "name": "scipy BDF (numpy rhs)",
+        "build_s": 0.0,
+        "ms_per_cycle": wall / cycles * 1e3,
+        "ms_per_cycle_median": wall / cycles * 1e3,
+        "peak_compression_force_N": float(max(force.max(), 0.0)),
+        "peak_rebound_force_N": float(max(-force.min(), 0.0)),
+        "energy_per_cycle_J": float((work[-1] - work[0]) / KEPT),
+        "rhs_evaluations": int(sol.nfev),
+        "jacobian_evaluations": int(sol.njev),
+    }
+
+
+def peak_agreement(cases: list[dict]) -> float:
+    """Largest relative difference of either peak force from the CVODES case."""
+    reference = cases[0]
+    keys = ("peak_compression_force_N", "peak_rebound_force_N")
+    return max(abs(c[k] / reference[k] - 1) for c in cases for k in keys)
+
+
+def graph_build_time() -> float:
+    """Seconds to build the symbolic model (SX graph, rate and output functions), shared by all cases."""
+    params = default_damper()
+    start = time.perf_counter()
+    SymbolicRig(tuple(flatten(params)), params)
+    return time.perf_counter() - start
+
+
+def run(amplitude: float, frequency: float, repeats: int) -> dict:
+    graph = graph_build_time()
+    cases = [casadi_case(method, jit, amplitude, frequency, repeats) for method, jit in CASADI_CASES]
+    cases.append(scipy_bdf_case(amplitude, frequency))
+    baseline = cases[-1]["ms_per_cycle"]
+    for case in cases:
+        case["speedup_vs_scipy_bdf"] = baseline / case["ms_per_cycle"]
+    difference = peak_agreement(cases)
+    return {
+        "test": {"amplitude_m": amplitude, "frequency_Hz": frequency, "cycles_simulated": KEPT + DISCARD,
+                 "points_per_cycle": POINTS, "rtol": RTOL, "atol": ATOL, "repeats": repeats},
+        "model_graph_build_s": graph,
+        "cases": cases,
+        "max_peak_force_relative_difference": difference,
+        "peaks_agree": difference < 1e-3,
+    }
+
+
+def print_table(report: dict) -> None:
+    test = report["test"]
+    print(f"sine {test['amplitude_m'] * 1e3:g} mm at {test['frequency_Hz']:g} Hz, {test['cycles_simulated']} cycles "
+          f"simulated, rtol {test['rtol']:g}, best of {test['repeats']} (scipy: one run)")
+    print(f"model graph build (once, shared): {report['model_graph_build_s'] * 1e3:.0f} ms; "
+          "build s below: integrator construction (and C compilation with jit)")
+    print(f"{'case':<24}{'build s':>9}{'ms/cycle':>10}{'median':>9}{'x BDF':>8}{'F_comp N':>11}{'F_reb N':>10}")
+    for c in report["cases"]:
+        print(f"{c['name']:<24}{c['build_s']:>9.3f}{c['ms_per_cycle']:>10.3f}{c['ms_per_cycle_median']:>9.3f}"
+              f"{c['speedup_vs_scipy_bdf']:>8.1f}{c['peak_compression_force_N']:>11.2f}{c['peak_rebound_force_N']:>10.2f}")
+    verdict = "agree" if report["peaks_agree"] else "DISAGREE"
+    print(f"peak forces {verdict}: largest relative difference {report['max_peak_force_relative_difference']:.1e}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--repeats", type=int, default=20, help="CasADi runs per case (best is reported)")
+    parser.add_argument("--amplitude", type=float, default=0.05, help="sine amplitude [m]")
+    parser.add_argument("--frequency", type=float, default=2.0, help="sine frequency [Hz]")
+    args = parser.parse_args()
+    warnings.filterwarnings("ignore", category=FutureWarning)  # CasADi's numpy-mode notice
+    report = run(args.amplitude, args.frequency, args.repeats)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print_table(report)
+
+
+if __name__ == "__main__":
+    main()
