@@ -54,7 +54,7 @@ def _register_params(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import cli_inspect, cli_simulate
+    from . import cli_fit, cli_inspect, cli_simulate
 
     parser = _Parser(prog="shockid", description="Twin-tube damper models identified from rig data.")
     parser.add_argument("--version", action="version", version=f"shockid {__version__}")
@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     _register_params(sub)
     cli_simulate.register(sub)
     cli_inspect.register(sub)
+    cli_fit.register(sub)
     return parser
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from .damper_params import DamperParameters
 from .errors import InputError, ShockidError
 from .fit_data import SineLoop
-from .fit_parameters import DEFAULT_FREE, FreeParameter, apply_free, resolve_free
+from .fit_parameters import DEFAULT_FREE, FORCE_OFFSET, FreeParameter, apply_free, resolve_free
 from .fit_sensitivity import loop_sensitivity
 from .params import flatten, with_values
 from .simulate import SolverSettings, _structure_template
@@ -46,6 +46,9 @@ class FitProblem:
             raise InputError("a fit needs at least one test")
         self.start = with_values(self.initial, self.fixed)
         self.free_parameters = tuple(resolve_free(self.start, self.free, self.per_test))
+        self.damper_free = tuple(f for f in self.free_parameters if f.entries)
+        if any(f.entries for f in self.free_parameters[len(self.damper_free):]):
+            raise InputError(f"{FORCE_OFFSET} must come last in the free parameters")
         self.names = tuple(flatten(self.start))
         self.base = np.array(list(flatten(self.start).values()))
         self.template = _structure_template(self.start)
@@ -97,18 +100,30 @@ class FitProblem:
 
     # --- model evaluation -------------------------------------------------------------------
     def model_forces(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per test: model force at each kept sample [N] and its Jacobian (samples x theta)."""
+        """Per test: model force at each kept sample [N] (plus the load-cell offset, if free) and its
+        Jacobian (samples x theta)."""
         out = []
+        nd = len(self.damper_free)
+        offsets = self.force_offsets(theta)
         for i, (grid, inverse) in enumerate(self._grids):
-            loop = loop_sensitivity(self.names, self.template, self.free_parameters, grid,
+            loop = loop_sensitivity(self.names, self.template, self.damper_free, grid,
                                     self.discard_cycles, self.settings)
-            force, jac = loop.evaluate(theta[self._layout[i]], self.base,
+            force, jac = loop.evaluate(theta[self._layout[i, :nd]], self.base,
                                        self.loops[i].amplitude, self.loops[i].frequency)
-            force, jac = np.asarray(force).ravel()[inverse], np.asarray(jac)[inverse]
+            force, jac = np.asarray(force).ravel()[inverse] + offsets[i], np.asarray(jac)[inverse]
             full = np.zeros((force.size, self.theta_size))
-            np.add.at(full.T, self._layout[i], jac.T)
+            np.add.at(full.T, self._layout[i, :nd], jac.T)
+            if nd < len(self.free_parameters):
+                full[:, self._layout[i, nd]] += self.free_parameters[nd].scale
             out.append((force, full))
         return out
+
+    def force_offsets(self, theta: np.ndarray) -> np.ndarray:
+        """Load-cell offset [N] of each test (zeros unless ``rig.force_offset`` is free)."""
+        nd = len(self.damper_free)
+        if nd == len(self.free_parameters):
+            return np.zeros(len(self.loops))
+        return np.array([self.free_parameters[nd].value(theta[self._layout[i, nd]]) for i in range(len(self.loops))])
 
     def residual_weights(self) -> np.ndarray:
         """Per-test factor ``sqrt(w / N) / max|F|`` of the residuals."""
@@ -143,8 +158,9 @@ def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
 class _Objective:
     """Residuals and Jacobian with a one-point cache and failure accounting."""
 
-    def __init__(self, problem: FitProblem):
+    def __init__(self, problem: FitProblem, progress=None):
         self.problem = problem
+        self.progress = progress
         self.size = sum(loop.samples for loop in problem.loops)
         self.weights = problem.residual_weights()
         self.failures = 0
@@ -167,6 +183,8 @@ class _Objective:
                 r = np.full(self.size, FAILURE_RESIDUAL)
                 J = np.zeros((r.size, theta.size))
             self._key, self._value = key, (r, J)
+            if self.progress is not None:
+                self.progress(self.evaluations, float(r @ r))
         return self._value
 
     def residual(self, theta):
@@ -249,21 +267,31 @@ def _solve_ipopt(objective: _Objective, theta0, lower, upper, max_iterations: in
             stats["return_status"])
 
 
+def _strictly_inside(theta, lower, upper, margin: float = 1e-3):
+    """Move a start off its bounds (by ``margin`` of the range, at most 0.1): trust-region
+    reflective scaling stalls on a variable that starts exactly at a bound."""
+    span = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
+    step = np.minimum(margin * span, 0.1)
+    return np.clip(theta, lower + step, upper - step)
+
+
 def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = None, multistart: int = 0,
-        seed: int = 0, max_iterations: int = 100):
-    """Solve ``problem``; ``multistart`` extra starts drawn (seeded) within +-30 % of the start."""
+        seed: int = 0, max_iterations: int = 100, progress=None):
+    """Solve ``problem``; ``multistart`` extra starts drawn (seeded) within +-30 % of the start;
+    ``progress(evaluation, cost)`` is called after each model evaluation."""
     from .fit_result import FitResult
 
     if method not in SOLVERS:
         raise InputError(f"unknown fit method '{method}' (choose {' or '.join(SOLVERS)})")
     lower, upper = problem.theta_bounds()
     start = np.zeros(problem.theta_size) if theta0 is None else np.asarray(theta0, dtype=float)
+    start = _strictly_inside(start, lower, upper)
     starts = [start]
     rng = np.random.default_rng(seed)
     for _ in range(multistart):
         starts.append(np.clip(start + rng.uniform(-0.3, 0.3, start.size), lower, upper))
     solve = _solve_trf if method == "trf" else _solve_ipopt
-    objective = _Objective(problem)
+    objective = _Objective(problem, progress)
     t0 = time.perf_counter()
     best = None
     for s in starts:

@@ -100,9 +100,12 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test",
     force = np.asarray(force, dtype=float)
     amplitude, frequency, phase, offset_x = fit_sine(time, displacement, name)
     cycle_position = frequency * time + phase / (2 * np.pi)
-    start = np.floor(cycle_position[0]) + discard_cycles
+    step = frequency * float(np.median(np.diff(time)))  # cycles per sample
+    # a record that starts within 5 % of a cycle counts that cycle as whole; so does one that ends
+    # within two samples of a cycle end
+    start = np.floor(cycle_position[0] + 0.05) + discard_cycles
     keep = cycle_position >= start
-    whole_cycles = int(np.floor(cycle_position[-1] - start + 1e-9))
+    whole_cycles = int(np.floor(cycle_position[-1] - start + 2 * step))
     if whole_cycles < 1:
         raise InputError(f"{name}: fewer than {discard_cycles + 1} whole cycles "
                          f"({cycle_position[-1] - cycle_position[0]:.2f} found at {frequency:.3g} Hz)")
@@ -114,3 +117,11 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test",
                     force=force[keep], displacement=displacement[keep] - offset_x, cycles_used=whole_cycles,
                     source=str(source), sha256=sha, weight=weight)
 
+
+
+def loops_from_measurements(measurements, weights=None) -> list[SineLoop]:
+    """Sine loops of rig measurements (objects with ``time, displacement, force, source``)."""
+    weights = [1.0] * len(measurements) if weights is None else weights
+    return [prepare_sine_loop(m.time, m.displacement, m.force, name=Path(m.source).name or f"test {i + 1}",
+                              source=m.source, weight=w)
+            for i, (m, w) in enumerate(zip(measurements, weights))]

@@ -28,6 +28,7 @@ DEFAULT_FREE = (
 )
 
 
+FORCE_OFFSET = "rig.force_offset"  # load-cell zero offset [N]: part of the measurement, not of the damper
 LOG_FLOOR = 1e-6  # lowest value / reference a log-space parameter may reach
 
 
@@ -81,6 +82,9 @@ def resolve_free(parameters, names, per_test=()) -> list[FreeParameter]:
         raise ParameterError(f"per-test parameter {sorted(unknown_per_test)[0]} is not among the free parameters")
     free = []
     for name in names:
+        if name == FORCE_OFFSET:
+            free.append(FreeParameter(name, (), 0.0, False, 10.0, -1e4, 1e4, "N", name in per_test))
+            continue
         if name in index:
             spec, value = specs[name], flat[name]
             if spec.log and value <= 0:
@@ -107,7 +111,8 @@ def resolve_free(parameters, names, per_test=()) -> list[FreeParameter]:
 def apply_free(base_vector, free: list[FreeParameter], theta):
     """The flat parameter vector with the free entries set from ``theta`` (list of numbers or symbols).
 
-    Scalar entries are replaced by their value; tuple entries are multiplied by their factor.
+    Scalar entries are replaced by their value; tuple entries are multiplied by their factor;
+    the force offset (no entries) leaves the vector alone.
     """
     entries = [base_vector[i] for i in range(base_vector.shape[0])]
     for f, t in zip(free, theta):

@@ -43,6 +43,7 @@ class TestError:
     peak_error_rebound_pct: float
     amplitude: float
     frequency: float
+    phase: np.ndarray = field(repr=False)  # [cycles] of each sample
     displacement: np.ndarray = field(repr=False)
     velocity: np.ndarray = field(repr=False)
     measured_force: np.ndarray = field(repr=False)
@@ -70,7 +71,7 @@ def test_errors(loop, model_force) -> TestError:
         name=loop.name, file=loop.source, nrmse=nrmse,
         peak_error_compression_pct=peak_error(np.nanmax(model_avg), np.nanmax(measured_avg)),
         peak_error_rebound_pct=peak_error(-np.nanmin(model_avg), -np.nanmin(measured_avg)),
-        amplitude=loop.amplitude, frequency=loop.frequency, displacement=loop.displacement,
+        amplitude=loop.amplitude, frequency=loop.frequency, phase=loop.phase, displacement=loop.displacement,
         velocity=loop.peak_velocity * np.cos(2 * np.pi * loop.phase), measured_force=measured,
         model_force=np.asarray(model_force),
     )
@@ -145,7 +146,8 @@ class FitResult:
         identified = problem.parameters_at(theta)
         per_test = [problem.parameters_at(theta, i) for i in range(len(problem.loops))]
         forces = loop_forces(per_test, problem.loops, problem.settings, problem.discard_cycles)
-        tests = [test_errors(loop, force) for loop, force in zip(problem.loops, forces)]
+        offsets = problem.force_offsets(theta)
+        tests = [test_errors(loop, force + offset) for loop, force, offset in zip(problem.loops, forces, offsets)]
         return cls(
             estimates=estimates, theta=np.asarray(theta), theta_names=names, covariance=covariance,
             correlation=correlation, tests=tests, parameters=identified,

@@ -137,7 +137,9 @@ class IdentifiedModel:
         from .params import flatten
         from .simulate import _structure_template
 
-        shared = [n for n in self.theta_names if "@" not in n]
+        from .fit_parameters import FORCE_OFFSET
+
+        shared = [n for n in self.theta_names if "@" not in n and n != FORCE_OFFSET]
         free = tuple(resolve_free(self.parameters, shared))
         flat = flatten(self.parameters)
         phases = tuple(float(k) / points for k in range(points))

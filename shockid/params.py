@@ -251,3 +251,26 @@ def load(cls: type, path: str | Path) -> Any:
         return from_dict(cls, data)
     except ParameterError as err:
         raise ParameterError(f"{path}: {err}") from None
+
+
+def parse_assignments(text: str, tree: Any) -> dict[str, Any]:
+    """Parse ``'name=value,name=value'`` (values in SI or with units: ``50psi``, ``0.15mm``; a tuple
+    as ``v1;v2;v3``) into ``{name: SI value}``, checking names against ``tree``."""
+    units = {path: f.metadata["unit"] for path, _, f in iter_fields(tree)}
+    out: dict[str, Any] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, raw = item.partition("=")
+        name = name.strip()
+        if not sep or not raw.strip():
+            raise ParameterError(f"'{item}': expected NAME=VALUE, e.g. gas.charge_pressure=50psi")
+        base = name.split("[")[0]
+        if base not in units:
+            raise ParameterError(f"unknown parameter '{name}' (names as in 'shockid params default', "
+                                 "e.g. rebound_valve.bleed_area)")
+        dimension = _DIMENSION_OF_UNIT.get(units[base], "dimensionless")
+        try:
+            values = [parse_quantity(v.strip(), dimension, name) for v in raw.split(";")]
+        except Exception as err:  # InputError from units: restate as a parameter error
+            raise ParameterError(str(err)) from None
+        out[name] = tuple(values) if ";" in raw else values[0]
+    return out
