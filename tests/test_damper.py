@@ -195,3 +195,45 @@ def test_restrictive_check_valve_cavitates_without_air_and_not_with_it():
     assert no_air.min_absolute_pressure < -1e6
     assert 0 < aerated.min_absolute_pressure < 0.1e6
     assert DamperRig(d).sine(amplitude, frequency, cycles=1).min_absolute_pressure > 0.3e6
+
+
+def test_sine_integrator_layout_and_parameter_derivative():
+    """The layout fit code relies on, (x0[4], p[n + 2]) -> (xf[4 x N], qf[1 x N]), and a derivative
+    through it: d(energy per cycle)/d(cd) by CasADi's AD equals a central finite difference."""
+    import casadi as ca
+
+    settings = SolverSettings(rtol=1e-10, atol=1e-12)
+    rig = DamperRig(default_damper(), settings)
+    sine = rig.symbolic.sine_integrator(2, 50, settings)
+    n = len(rig.names)
+    assert sine.name_in() == ["x0", "p"] and sine.name_out() == ["xf", "qf"]
+    assert sine.size_in(0) == (4, 1) and sine.size_in(1) == (n + 2, 1)
+    assert sine.size_out(0) == (4, 101) and sine.size_out(1) == (1, 101)
+    series = rig.symbolic.series_integrator((0.0, 0.1, 0.2), settings)
+    assert series.name_in() == ["x0", "p", "u"] and series.size_out(1) == (1, 3)
+
+    p = ca.MX.sym("p", n + 2)
+    qf = sine(x0=rig.symbolic.initial(p[:n]), p=p)["qf"]
+    energy = qf[-1] - qf[50]  # second cycle
+    gradient = ca.Function("gradient", [p], [energy, ca.jacobian(energy, p)])
+    value, jac = gradient(np.concatenate([rig.values, [0.025, 2.0]]))
+    cd, step = rig.names.index("cd"), 1e-5
+
+    def energy_at(cd_value):
+        shifted = DamperRig(with_values(default_damper(), {"cd": cd_value}), settings)
+        return shifted.sine(0.025, 2.0, cycles=1, points_per_cycle=50).energy_per_cycle
+
+    assert float(value) == pytest.approx(energy_at(0.7), rel=1e-9)
+    finite_difference = (energy_at(0.7 + step) - energy_at(0.7 - step)) / (2 * step)
+    assert finite_difference < -40.0  # a larger discharge coefficient dissipates less (J per unit cd)
+    assert float(jac[cd]) == pytest.approx(finite_difference, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_jit_compiled_model_gives_the_same_loop():
+    """SolverSettings(jit=True) compiles the same expressions with gcc: same forces, to solver accuracy."""
+    plain = DamperRig(default_damper(), TIGHT).sine(0.025, 2.0, cycles=1)
+    compiled = DamperRig(default_damper(), SolverSettings(rtol=1e-9, atol=1e-11, jit=True)).sine(0.025, 2.0, cycles=1)
+    assert compiled.build_time_s > plain.build_time_s  # it really compiled
+    assert np.max(np.abs(compiled.force - plain.force)) < 1e-3
+    assert compiled.energy_per_cycle == pytest.approx(plain.energy_per_cycle, rel=1e-7)
