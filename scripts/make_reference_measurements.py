@@ -19,7 +19,7 @@ import numpy as np
 from shockid.damper_params import default_damper
 from shockid.io_utils import atomic_write_text
 from shockid.params import to_toml, with_values
-from shockid.simulate import DamperRig
+from shockid.simulate import DamperRig, SolverSettings
 
 OUT = Path(__file__).resolve().parent.parent / "measurements" / "reference_damper"
 SEED = 20251114
@@ -38,6 +38,9 @@ SWEEP_VELOCITIES = (0.05, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5)  # m/s peak
 CYCLES = 3  # per test; the first is the start-up cycle
 SAMPLES_PER_CYCLE = 256  # the rig samples on a crank-angle encoder
 FINE_POINTS_PER_CYCLE = 4096  # simulation grid, interpolated (PCHIP) to the sample instants
+# tolerances far below the 0.5 N quantisation, so that a change in how the rig integrates (not in
+# the physics) leaves the files byte-identical
+SOLVER = SolverSettings(rtol=1e-10, atol=1e-12, max_steps=200000)
 
 
 @dataclass(frozen=True)
@@ -118,7 +121,7 @@ def programme() -> list[tuple[str, str, float, float]]:
 
 def write_all(out: Path = OUT, only: str | None = None) -> list[Path]:
     """Write every test (or only the one named ``only``) and ``truth.toml`` under ``out``."""
-    rig = DamperRig(true_parameters())
+    rig = DamperRig(true_parameters(), SOLVER)
     export = RigExport()
     written = []
     for index, (name, title, amplitude, frequency) in enumerate(programme()):

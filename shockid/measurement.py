@@ -125,9 +125,13 @@ class Measurement:
 
     @property
     def energy_per_cycle(self) -> float:
-        """Work ``integral F dx`` per kept cycle [J]; a passive damper dissipates (positive)."""
-        k = self.kept
-        return float(np.trapezoid(self.force[k], self.displacement[k]) / len(self.cycles.kept))
+        """Work ``integral F dx`` per kept cycle [J], each cycle closed on its first sample (trapezoids);
+        a passive damper dissipates (positive)."""
+        work = []
+        for a, b in (self.cycles.bounds[i] for i in self.cycles.kept):
+            f, x = np.r_[self.force[a:b], self.force[a]], np.r_[self.displacement[a:b], self.displacement[a]]
+            work.append(np.trapezoid(f, x))
+        return float(np.mean(work))
 
     def _polarity_warnings(self) -> list[str]:
         k = self.kept
