@@ -73,14 +73,15 @@ def run_fit(args: argparse.Namespace) -> int:
     if not args.json:
         sys.stderr.write(f"fitting {len(free)} parameters to {len(loops)} tests ({args.method})\n")
     result = fit(problem, method=args.method, multistart=args.multistart,
-                 progress=None if args.json else _progress)
+                 progress=_progress if sys.stderr.isatty() and not args.json else None)
     out = Path(args.out)
     IdentifiedModel.from_fit(result).save(out / "model.json")
     write_report(result, out)
     if args.json:
         print_json(result.summary())
     else:
-        sys.stderr.write("\n")
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
         _print_fit(result, out)
     return 0 if result.converged else 1
 

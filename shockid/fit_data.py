@@ -63,65 +63,55 @@ def file_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def fit_sine(time: np.ndarray, displacement: np.ndarray, name: str = "test") -> tuple[float, float, float, float]:
-    """Least-squares sine ``(amplitude [m], frequency [Hz], phase [rad], offset [m])`` of a displacement."""
-    from scipy.optimize import least_squares
+def prepare_sine_loop(time, displacement, force, *, name: str = "test", discard_cycles: int = 1,
+                      source: str = "", weight: float = 1.0, sine=None, keep: slice | None = None) -> SineLoop:
+    """Reduce a sine test's samples to a :class:`SineLoop` (see module docstring).
 
-    t = time - time[0]
-    x = displacement - displacement.mean()
-    dt = np.median(np.diff(t))
-    spectrum = np.abs(np.fft.rfft(x * np.hanning(x.size)))
-    freqs = np.fft.rfftfreq(x.size, dt)
-    k = int(np.argmax(spectrum[1:]) + 1)
-    f0 = freqs[k]
-    if f0 <= 0:
-        raise InputError(f"{name}: no oscillation found in the displacement")
+    ``sine`` (a :class:`shockid.signals.SineFit`) and ``keep`` (the samples of the steady cycles)
+    come from the rig reader's cycle analysis when available; otherwise the sine is fitted to the
+    whole record and the whole cycles after the first ``discard_cycles`` are kept.
+    """
+    from .signals import dominant_frequency, fit_sine
 
-    def linear_fit(f):
-        basis = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t), np.ones_like(t)])
-        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-        return coef, basis @ coef - x
-
-    best = least_squares(lambda p: linear_fit(p[0])[1], [f0], x_scale=[f0 * 0.01], method="lm")
-    f = float(best.x[0])
-    (a, b, c), residual = linear_fit(f)
-    amplitude = float(np.hypot(a, b))
-    if amplitude <= 0 or np.sqrt(np.mean(residual ** 2)) > 0.1 * amplitude:
-        raise InputError(f"{name}: displacement is not a sine (rms deviation above 10 % of the amplitude)")
-    phase = float(np.arctan2(b, a))  # a sin + b cos = A sin(w t + phase)
-    return amplitude, f, phase - 2 * np.pi * f * time[0], float(c + displacement.mean())
-
-
-def prepare_sine_loop(time, displacement, force, *, name: str = "test",
-                      discard_cycles: int = 1, source: str = "", weight: float = 1.0) -> SineLoop:
-    """Reduce a sine test's samples to a :class:`SineLoop` (see module docstring)."""
     time = np.asarray(time, dtype=float)
     displacement = np.asarray(displacement, dtype=float)
     force = np.asarray(force, dtype=float)
-    amplitude, frequency, phase, offset_x = fit_sine(time, displacement, name)
-    cycle_position = frequency * time + phase / (2 * np.pi)
-    step = frequency * float(np.median(np.diff(time)))  # cycles per sample
-    # a record that starts within 5 % of a cycle counts that cycle as whole; so does one that ends
-    # within two samples of a cycle end
-    start = np.floor(cycle_position[0] + 0.05) + discard_cycles
-    keep = cycle_position >= start
-    whole_cycles = int(np.floor(cycle_position[-1] - start + 2 * step))
-    if whole_cycles < 1:
-        raise InputError(f"{name}: fewer than {discard_cycles + 1} whole cycles "
-                         f"({cycle_position[-1] - cycle_position[0]:.2f} found at {frequency:.3g} Hz)")
-    keep &= cycle_position < start + whole_cycles
-    if keep.sum() < 20 * whole_cycles:
-        raise InputError(f"{name}: too few samples per cycle ({keep.sum() / whole_cycles:.0f}; need 20)")
+    if sine is None:
+        sine = fit_sine(time, displacement, dominant_frequency(time, displacement), float(time[0]))
+    if not sine.amplitude > 0 or sine.residual > 0.1:
+        raise InputError(f"{name}: displacement is not a sine (rms deviation {100 * sine.residual:.0f} % "
+                         "of the amplitude, above 10 %)")
+    cycle_position = sine.phase_at(time) / (2 * np.pi)
+    if keep is None:
+        keep = _whole_cycles(time, cycle_position, sine.frequency, discard_cycles, name)
+    mask = np.zeros(time.size, dtype=bool)
+    mask[keep] = True
+    cycles = int(round((cycle_position[mask][-1] - cycle_position[mask][0]) + sine.frequency * np.median(np.diff(time))))
+    if mask.sum() < 20 * max(cycles, 1):
+        raise InputError(f"{name}: too few samples per cycle ({mask.sum() / max(cycles, 1):.0f}; need 20)")
     sha = file_sha256(source) if source and Path(source).is_file() else ""
-    return SineLoop(name=name, amplitude=amplitude, frequency=frequency, phase=cycle_position[keep] % 1.0,
-                    force=force[keep], displacement=displacement[keep] - offset_x, cycles_used=whole_cycles,
+    return SineLoop(name=name, amplitude=sine.amplitude, frequency=sine.frequency, phase=cycle_position[mask] % 1.0,
+                    force=force[mask], displacement=displacement[mask] - sine.offset, cycles_used=cycles,
                     source=str(source), sha256=sha, weight=weight)
 
+
+def _whole_cycles(time, cycle_position, frequency, discard_cycles: int, name: str) -> slice:
+    """Samples of the whole cycles after the start-up ones. A record that starts within 5 % of a
+    cycle counts that cycle as whole; so does one that ends within two samples of a cycle end."""
+    step = frequency * float(np.median(np.diff(time)))  # cycles per sample
+    start = np.floor(cycle_position[0] + 0.05) + discard_cycles
+    whole = int(np.floor(cycle_position[-1] - start + 2 * step))
+    if whole < 1:
+        raise InputError(f"{name}: fewer than {discard_cycles + 1} whole cycles "
+                         f"({cycle_position[-1] - cycle_position[0]:.2f} found at {frequency:.3g} Hz)")
+    first = int(np.searchsorted(cycle_position, start))
+    last = int(np.searchsorted(cycle_position, start + whole))
+    return slice(first, last)
 
 
 def loops_from_measurements(measurements, weights=None) -> list[SineLoop]:
     """Sine loops of rig measurements (objects with ``time, displacement, force, source``)."""
     weights = [1.0] * len(measurements) if weights is None else weights
     return [prepare_sine_loop(m.time, m.displacement, m.force, name=Path(m.source).name or f"test {i + 1}",
-                              source=m.source, weight=w)
+                              source=m.source, weight=w, sine=m.cycles.sine, keep=m.cycles.kept_range)
             for i, (m, w) in enumerate(zip(measurements, weights))]
