@@ -1,0 +1,131 @@
+"""The quarter car: linear cross-check with scipy.signal, static equilibrium, energy balance, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from shockid.cli import main
+from shockid.damper_laws import LinearDamper, NonlinearDamper
+from shockid.errors import ParameterError
+from shockid.params import load, to_toml
+from shockid.quarter_car import QuarterCar, linear_quarter_car
+from shockid.road import Bump, Step
+from shockid.simulate import SolverSettings
+from shockid.vehicle_params import VehicleParameters, bundled_vehicle, load_vehicle
+
+TIGHT = SolverSettings(rtol=1e-11, atol=1e-11, max_steps=100000)
+
+
+def _state_space(v: VehicleParameters, c: float):
+    """x = [x1, v1, x2, v2], u = [xo, xo'], y = x."""
+    ms, mu, ks, kt, ct = v.sprung_mass, v.unsprung_mass, v.spring_stiffness, v.tyre_stiffness, v.tyre_damping
+    a = np.array([[0, 1, 0, 0],
+                  [-(ks + kt) / mu, -(c + ct) / mu, ks / mu, c / mu],
+                  [0, 0, 0, 1],
+                  [ks / ms, c / ms, -ks / ms, -c / ms]])
+    b = np.array([[0, 0], [kt / mu, ct / mu], [0, 0], [0, 0]])
+    return signal.StateSpace(a, b, np.eye(4), np.zeros((4, 2)))
+
+
+@pytest.mark.parametrize("road", [Step(0.05, ramp=0.02), Bump(0.05, 0.2, 2.5)], ids=["step", "bump"])
+def test_linear_car_matches_the_state_space_solution(road):
+    vehicle = VehicleParameters(tyre_damping=300.0)  # a tyre damping that matters
+    result = linear_quarter_car(1270.0, vehicle=vehicle, settings=TIGHT).simulate(road, duration=2.0)
+    # lsim interpolates the road linearly: sample it finely, in two pieces split at the end of the
+    # input (the bump's velocity jumps there)
+    system, pieces, x0 = _state_space(vehicle, 1270.0), [], None
+    for t_piece in (np.linspace(0.0, road.end, 40001), np.linspace(road.end, 2.0, 200001)):
+        height, velocity = road.sample(t_piece)
+        if x0 is not None:  # just after the end of the input
+            height, velocity = road.sample(t_piece + 1e-12)
+        _, y_piece, x_piece = signal.lsim(system, np.column_stack([height, velocity]), t_piece - t_piece[0], X0=x0)
+        pieces.append((t_piece, y_piece))
+        x0 = x_piece[-1]
+    t_all = np.concatenate([pieces[0][0][:-1], pieces[1][0]])
+    y_all = np.vstack([pieces[0][1][:-1], pieces[1][1]])
+    y = np.column_stack([np.interp(result.time, t_all, y_all[:, i]) for i in range(4)])
+    for i, name in enumerate(("unsprung_displacement", "unsprung_velocity", "sprung_displacement", "sprung_velocity")):
+        error = np.max(np.abs(result[name] - y[:, i])) / np.max(np.abs(y[:, i]))
+        assert error < 1e-6, name
+
+
+def test_the_car_stays_at_rest_in_static_equilibrium_with_the_gas_force():
+    car = QuarterCar(damper=NonlinearDamper())
+    result = car.simulate(Step(0.0), duration=2.0)
+    assert result["damper_force"][0] == pytest.approx(157.08, abs=0.01)  # gas rod force at rest
+    for name in ("unsprung_displacement", "sprung_displacement", "sprung_acceleration", "suspension_travel"):
+        assert np.max(np.abs(result[name])) < 1e-12, name
+    assert np.ptp(result["p2"]) < 1e-6 and np.ptp(result["p3"]) < 1e-6
+
+
+def test_energy_balance_over_a_bump_with_the_nonlinear_damper():
+    settings = SolverSettings(rtol=1e-9, atol=1e-10, max_steps=100000)
+    result = QuarterCar(damper=NonlinearDamper(), settings=settings).simulate(Bump(0.05, 0.2, 2.5), duration=1.5)
+    balance = result.energy_balance()
+    assert balance["road_work_J"] > 100
+    assert abs(balance["residual_J"]) < 1e-5 * balance["road_work_J"]
+    # at the end nearly everything the road put in has been dissipated (damper and tyre)
+    assert balance["stored_J"] < 1e-3 * balance["road_work_J"]
+    assert balance["damper_work_J"] > 0.9 * balance["road_work_J"]
+    assert result.metrics()["min_absolute_pressure_Pa"] > 0
+
+
+def test_nonlinear_bump_response_is_plausible_and_asymmetric_linear_law_is_used():
+    result = QuarterCar().simulate(Bump(0.05, 0.2, 2.5))
+    m = result.metrics()
+    assert 0.005 < m["sprung"]["peak_m"] < 0.03
+    assert 1.0 < m["bump"]["unsprung_peak_ratio"] < 1.6
+    assert m["bump"]["unsprung_phase_deg"] < 0
+    law = LinearDamper(800.0, 2400.0)
+    assert float(law.force_and_rates(0.0, 0.1, [], law.values)[0]) == pytest.approx(80.0)
+    assert float(law.force_and_rates(0.0, -0.1, [], law.values)[0]) == pytest.approx(-240.0)
+    # on a step up the body overshoots while the suspension extends: rebound damping restrains it
+    asymmetric = linear_quarter_car(800.0, 2400.0).simulate(Step(0.05)).metrics()["sprung"]["overshoot_pct"]
+    soft = linear_quarter_car(800.0).simulate(Step(0.05)).metrics()["sprung"]["overshoot_pct"]
+    assert asymmetric < soft
+
+
+def test_bundled_vehicles_and_parameter_files(tmp_path):
+    seed = bundled_vehicle("seed")
+    assert seed == VehicleParameters() == load_vehicle(None)
+    assert seed.tyre_damping == 13.2
+    megane = load_vehicle("megane")
+    assert (megane.sprung_mass, megane.unsprung_mass, megane.spring_stiffness, megane.tyre_stiffness) == \
+        (315.0, 37.5, 29.5e3, 210e3)
+    path = tmp_path / "car.toml"
+    path.write_text(to_toml(megane))
+    assert load(VehicleParameters, path) == megane
+    with pytest.raises(ParameterError, match="sprung_mass"):
+        VehicleParameters(sprung_mass=-1.0)
+    with pytest.raises(ParameterError, match="unknown bundled vehicle"):
+        bundled_vehicle("bus")
+    with pytest.raises(ParameterError, match="non-negative"):
+        LinearDamper(-5.0)
+
+
+def test_cli_quarter_car_json_and_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "quarter-car", "--linear-damping", "1270", "--vehicle", "megane",
+                 "--road", "bump:height=0.05,length=0.2,speed=2.5", "--out", str(out), "--json"])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    for mass in ("sprung", "unsprung"):
+        assert set(data[mass]) >= {"peak_m", "overshoot_pct", "rise_time_s", "peak_time_s",
+                                   "settling_time_2pct_s", "settling_time_5pct_s"}
+    for key in ("body_acceleration_rms_m_s2", "weighted_acceleration_rms_m_s2", "comfort_band",
+                "suspension_travel_max_m", "tyre_load_ratio_rms", "wall_time_s"):
+        assert key in data
+    assert {p.name for p in out.iterdir()} >= {"quarter_car.csv", "summary.json", "response.png"}
+    header = (out / "quarter_car.csv").read_text().splitlines()[0]
+    assert header.startswith("time [s],road_height [m]")
+
+
+def test_cli_quarter_car_errors_name_the_option(capsys):
+    assert main(["simulate", "quarter-car", "--road", "bump:height=0.05"]) == 2
+    assert "missing length, speed" in capsys.readouterr().err
+    assert main(["simulate", "quarter-car", "--rebound-damping", "2000", "--road", "step:height=0.05"]) == 2
+    assert "--linear-damping" in capsys.readouterr().err

@@ -1,0 +1,158 @@
+"""Roads, ISO 8608 spectra, ISO 2631-1 Wk weighting and response metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shockid.errors import InputError
+from shockid.iso2631 import comfort_band, weighted_acceleration, wk_magnitude
+from shockid.metrics import damped_frequency, peak, rise_time, rms, settling_time, transient_metrics
+from shockid.quarter_car import linear_quarter_car
+from shockid.road import ISO8608_BAND, ISO8608_GD0, Bump, SampledProfile, Step, iso8608, iso8608_psd, sine
+from shockid.road_spec import parse_road, read_road_csv
+from shockid.vehicle_params import VehicleParameters
+
+WK_CHECK = {1.0: 0.482, 2.0: 0.531, 4.0: 0.967, 6.3: 1.054, 12.5: 0.902, 31.5: 0.405, 80.0: 0.132}
+
+
+@pytest.mark.parametrize("frequency, expected", sorted(WK_CHECK.items()))
+def test_wk_magnitude_matches_the_check_values(frequency, expected):
+    assert wk_magnitude(frequency) == pytest.approx(expected, abs=1e-3)
+
+
+def test_weighted_rms_of_a_sine_is_its_rms_times_wk():
+    t = np.arange(0, 20, 1e-3)
+    a = np.sin(2 * np.pi * 4.0 * t)
+    weighted = weighted_acceleration(t, a)[t > 5]
+    assert rms(weighted) == pytest.approx(rms(a[t > 5]) * wk_magnitude(4.0), rel=2e-3)
+
+
+@pytest.mark.parametrize("aw, label", [(0.2, "not uncomfortable"), (0.4, "a little uncomfortable"),
+                                       (0.55, "a little uncomfortable / fairly uncomfortable"),
+                                       (3.0, "extremely uncomfortable")])
+def test_comfort_band(aw, label):
+    assert comfort_band(aw) == label
+
+
+def test_bump_follows_corrected_eq27():
+    bump = Bump(0.05, 0.2, 2.5, start=0.1)
+    assert bump.omega == pytest.approx(39.27, abs=5e-3)
+    assert bump.crossing_time == pytest.approx(0.08)
+    t = np.array([0.05, 0.1, 0.14, 0.18, 0.3])
+    h, v = bump.sample(t)
+    np.testing.assert_allclose(h, [0, 0, 0.05, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(v, [0, 0.05 * bump.omega, 0, -0.05 * bump.omega, 0], atol=1e-9)
+
+
+@pytest.mark.parametrize("road", [Step(0.05, ramp=0.01, start=0.1), Bump(0.05, 0.2, 2.5, start=0.1),
+                                  sine(0.01, 2.0), iso8608("C", 20, 100, seed=3),
+                                  SampledProfile([0, 0.5, 1.0, 2.0], [0.0, 0.01, -0.02, 0.0])])
+def test_road_velocity_is_the_derivative_of_its_height(road):
+    t = np.linspace(0.013, 1.9, 400)
+    dt = 1e-6
+    (h_plus, _), (h_minus, _) = road.sample(t + dt), road.sample(t - dt)
+    _, v = road.sample(t)
+    np.testing.assert_allclose(v, (h_plus - h_minus) / (2 * dt), atol=1e-5 * max(1.0, np.max(np.abs(v))))
+
+
+def test_symbolic_and_numeric_road_agree():
+    import casadi as ca
+
+    road = iso8608("B", 15, 200, seed=7)
+    t = ca.SX.sym("t")
+    p = ca.SX.sym("p", road.values.size)
+    f = ca.Function("road", [t, p], list(road.profile(t, p)))
+    for ti in (0.3, 1.7, 9.2):
+        h, v = f(ti, road.values)
+        h_np, v_np = road.sample(np.array([ti]))
+        assert float(h) == pytest.approx(h_np[0], abs=1e-12)
+        assert float(v) == pytest.approx(v_np[0], abs=1e-10)
+
+
+def test_iso8608_lines_carry_the_band_power_and_are_seeded():
+    road = iso8608("D", 20, 500, seed=1)
+    n = road.n
+    variance = np.sum(road.values[n + 1:2 * n + 1] ** 2) / 2
+    expected = ISO8608_GD0["D"] * 0.1 ** 2 * (1 / ISO8608_BAND[0] - 1 / ISO8608_BAND[1])
+    assert variance == pytest.approx(expected, rel=1e-12)
+    assert iso8608_psd(0.1, "D") == pytest.approx(1024e-6)
+    np.testing.assert_array_equal(road.values, iso8608("D", 20, 500, seed=1).values)
+    assert not np.array_equal(road.values, iso8608("D", 20, 500, seed=2).values)
+    with pytest.raises(InputError, match="class 'Z'"):
+        iso8608("Z", 20, 500, seed=1)
+
+
+def _body_acceleration_response(vehicle: VehicleParameters, damping: float, omega):
+    """Frequency response body acceleration / road height of the linear quarter car."""
+    s = 1j * np.asarray(omega)
+    ms, mu, ks, kt, ct = (vehicle.sprung_mass, vehicle.unsprung_mass, vehicle.spring_stiffness,
+                          vehicle.tyre_stiffness, vehicle.tyre_damping)
+    a11, a12 = ms * s ** 2 + damping * s + ks, -(damping * s + ks)
+    a22 = mu * s ** 2 + (damping + ct) * s + ks + kt
+    return s ** 2 * (-a12 * (kt + ct * s) / (a11 * a22 - a12 ** 2))
+
+
+def test_iso8608_body_acceleration_rms_matches_the_spectral_integral():
+    vehicle, damping, speed = VehicleParameters(), 1270.0, 20.0
+    road = iso8608("C", speed, 500, seed=1)
+    result = linear_quarter_car(damping, vehicle=vehicle).simulate(road)
+    window = result.stationary_window()
+    simulated = rms(result["sprung_acceleration"][window])
+    n = np.geomspace(*ISO8608_BAND, 20001)
+    h = _body_acceleration_response(vehicle, damping, 2 * np.pi * n * speed)
+    spectral = math.sqrt(np.trapezoid(np.abs(h) ** 2 * iso8608_psd(n, "C"), n))
+    assert simulated == pytest.approx(spectral, rel=0.04)  # one 500 m realisation
+    # the same realisation in closed form (steady state of each line): the integration itself
+    k = road.n
+    omega, amp, phase = road.values[1:k + 1], road.values[k + 1:2 * k + 1], road.values[2 * k + 1:]
+    hk = _body_acceleration_response(vehicle, damping, omega)
+    t = result.time[window]
+    steady = np.sin(np.outer(t, omega) + phase + np.angle(hk)) @ (amp * np.abs(hk))
+    assert simulated == pytest.approx(rms(steady), rel=1e-4)
+
+
+def test_metrics_of_an_analytic_second_order_step():
+    zeta, wn = 0.3, 8.0
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    t = np.linspace(0, 6, 60001)
+    y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2) * np.sin(wd * t))
+    road = np.ones_like(t)
+    m = transient_metrics(t, y, road, 1.0, 0.0, 0.0, step=True)
+    assert m["overshoot_pct"] == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)), rel=1e-6)
+    assert m["peak_time_s"] == pytest.approx(math.pi / wd, rel=1e-5)
+    assert m["damped_frequency_rad_s"] == pytest.approx(wd, rel=1e-4)
+    assert m["pi_over_peak_time_rad_s"] == pytest.approx(wd, rel=1e-5)
+    # settling: the envelope bound 4/(zeta wn) is an upper estimate; check the definition directly
+    ts = m["settling_time_2pct_s"]
+    assert np.all(np.abs(y[t > ts + 1e-3] - 1) <= 0.02) and abs(np.interp(ts, t, y) - 1) == pytest.approx(0.02, abs=1e-4)
+    assert m["settling_time_5pct_s"] < ts
+    assert m["rise_time_s"] == pytest.approx(rise_time(t, y, 1.0))
+    assert settling_time(t, np.ones(5), 1.0, 0.02, 0.0) == 0.0
+    assert settling_time(t[:5], np.arange(5.0), 0.0, 0.02, 0.0) is None
+    assert peak(t, y)[0] == pytest.approx(1 + m["overshoot_pct"] / 100, rel=1e-8)
+    assert damped_frequency(t, np.zeros_like(t), 0.0, 0.0) is None
+
+
+def test_road_specs_parse_and_name_their_errors(tmp_path):
+    assert isinstance(parse_road("step:height=5cm"), Step)
+    bump = parse_road("bump:height=50mm,length=0.2,speed=2.5")
+    assert bump.omega == pytest.approx(math.pi * 2.5 / 0.2)
+    road = parse_road("iso8608:class=c,speed=20,length=500,seed=1")
+    np.testing.assert_array_equal(road.values, iso8608("C", 20, 500, seed=1).values)
+    assert parse_road("sine:amplitude=1cm,frequency=2Hz").kind == "sine"
+    for spec, message in [("bump:height=0.05", "missing length, speed"), ("step:hieght=0.05", "unknown key"),
+                          ("ramp:height=1", "unknown road"), ("iso8608:class=C,speed=20,length=500,seed=x", "integer")]:
+        with pytest.raises(InputError, match=message):
+            parse_road(spec)
+    csv = tmp_path / "road.csv"
+    csv.write_text("# measured\ndistance [m],height [mm]\n0,1\n1,3\n2,1\n")
+    profile = parse_road(f"file:{csv},speed=2")
+    np.testing.assert_allclose(profile.sample(np.array([0.0, 0.5, 1.0]))[0], [0, 0.002, 0])
+    with pytest.raises(InputError, match="add the speed"):
+        read_road_csv(csv)
+    (tmp_path / "bad.csv").write_text("t,z\n0,1\n1,2\n")
+    with pytest.raises(InputError, match="'height' column"):
+        read_road_csv(tmp_path / "bad.csv")
