@@ -100,9 +100,8 @@ def _check_sign(sign: str | None) -> str | None:
 
 
 def _column_values(table: RigTable, column: Column, warnings: list[str]) -> np.ndarray:
-    """SI values of a column; ISO timestamps become seconds since the first sample."""
-    if column.role == "time" and (column.unit is None or column.unit.lower() == TIMESTAMP_UNIT) \
-            and table.is_timestamp_column(column.index):
+    """SI values of a column; ISO timestamps (or unit ``iso``) become seconds since the first sample."""
+    if column.role == "time" and ((column.unit or "").lower() == TIMESTAMP_UNIT or table.is_timestamp_column(column.index)):
         return table.timestamps(column.index)
     try:
         factor, offset = to_si(column.role, column.unit)

@@ -18,6 +18,7 @@ import numpy as np
 
 WINDOW_PER_PERIOD = 1 / 20  # smoothing window as a share of the test period
 POLYORDER = 3
+MAX_REFINE_SAMPLES = 20000
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,8 @@ def fit_sine(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> SineFi
 
     half_width = 0.5 / (time[-1] - time[0])
     low, high = max(guess - half_width, 0.5 * guess), guess + half_width
-    best = minimize_scalar(lambda f: _linear_sine(time, x, f, t0)[1], bounds=(low, high),
+    stride = max(1, time.size // MAX_REFINE_SAMPLES)  # long records: refine on every n-th sample
+    best = minimize_scalar(lambda f: _linear_sine(time[::stride], x[::stride], f, t0)[1], bounds=(low, high),
                            method="bounded", options={"xatol": 1e-10 * guess})
     frequency = float(best.x)
     (a, b, offset), rss = _linear_sine(time, x, frequency, t0)

@@ -252,3 +252,14 @@ def test_arbitrary_column_mappings_never_raise_anything_but_shockid_errors(good_
         read_rig_file(path, columns=columns)
     except ShockidError as err:
         assert str(err).strip()
+
+
+def test_timestamps_are_recognised_whatever_the_unit_says(tmp_path, sim):
+    body = [f"2025-11-14 20:{7 + int((t - sim.time[0]) // 60):02d}:{(t - sim.time[0]) % 60:09.6f},{x:.9g},{f:.9g}"
+            for t, x, f in zip(sim.time, sim.displacement, sim.force)]
+    path = write(tmp_path / "stamped.csv", ["Time [s],Position [m],Force [N]", *body])
+    m = read_rig_file(path, recenter=False)
+    np.testing.assert_allclose(m.time, sim.time - sim.time[0], atol=1e-6)
+    with pytest.raises(InputError, match="expected an ISO timestamp"):
+        read_rig_file(write(tmp_path / "numbers.csv", ["t,x [m],f [N]", *rows(sim.time, sim.displacement, sim.force)]),
+                      columns="time=0:iso")
