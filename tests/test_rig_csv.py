@@ -263,3 +263,24 @@ def test_timestamps_are_recognised_whatever_the_unit_says(tmp_path, sim):
     with pytest.raises(InputError, match="expected an ISO timestamp"):
         read_rig_file(write(tmp_path / "numbers.csv", ["t,x [m],f [N]", *rows(sim.time, sim.displacement, sim.force)]),
                       columns="time=0:iso")
+
+
+@pytest.mark.parametrize("label, role, unit", [
+    ("Force [N]", "force", "N"), ("Force (N)", "force", "N"), ("force_N", "force", "N"),
+    ("Position (in)", "displacement", "in"), ("Velocity [mm/s]", "velocity", "mm/s"), ("Load (lbf)", "force", "lbf"),
+    ("Time (ms)", "time", "ms"), ("Time/ms", "time", "ms"), ("velocity_mm/s", "velocity", "mm/s"),
+    ("Oil temp C", "temperature", "C"), ("Ch 2 [mm]", "displacement", "mm"), ("LOAD CELL [kN]", "force", "kN"),
+    ("Stroke (mm)", "displacement", "mm"), ("Zeit [s]", "time", "s"), ("Kraft [daN]", "force", "daN"),
+])
+def test_header_forms(label, role, unit):
+    from shockid.rig_columns import resolve_columns
+
+    found = resolve_columns([label], None, 1, {})
+    assert found[role].unit == unit and found[role].index == 0
+
+
+def test_raw_channels_are_ignored():
+    from shockid.rig_columns import resolve_columns
+
+    found = resolve_columns(["Time [s]", "Force [V]", "Displacement [mm]", "Force [kN]", "Counts"], None, 5, {})
+    assert {r: c.index for r, c in found.items()} == {"time": 0, "displacement": 2, "force": 3}
