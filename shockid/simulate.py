@@ -25,8 +25,8 @@ from .results import SimulationResult, VelocitySweepResult
 INTEGRATORS = ("cvodes", "idas")
 
 
-# compile the model's functions to C with the system compiler (gcc): ~1.7x faster integration,
-# ~0.5 s more to build each integrator (CasADi writes, then removes, temporary files in the cwd)
+# compile the model's functions to C with the system compiler (gcc): ~1.4x faster integration,
+# ~0.3 s more to build each integrator (CasADi writes, then removes, temporary files in the cwd)
 JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}}
 WORK_SCALE = 100.0  # J: scale of the work state that carries the integral of F v dt
 
@@ -35,7 +35,7 @@ WORK_SCALE = 100.0  # J: scale of the work state that carries the integral of F 
 class SolverSettings:
     """Integrator choice and tolerances (``abstol`` applies to the scaled states: cm, MPa, cm^3, hJ).
 
-    ``jit`` compiles the model to C before integrating (opt-in: it adds ~0.5 s to every build).
+    ``jit`` compiles the model to C before integrating (opt-in: it adds ~0.3 s to every build).
     """
 
     method: str = "cvodes"
@@ -88,30 +88,36 @@ class SymbolicRig:
         ode = ca.substitute(self.zdot, self.v, velocity) / frequency
         power = ca.substitute(self.power, self.v, velocity) / frequency
         grid = np.linspace(0.0, cycles, cycles * points_per_cycle + 1)
-        return self._integrator("sine", settings, {"p": ca.vertcat(self.p, amplitude, frequency), "t": tau},
+        return self._integrator("sine", settings, ca.vertcat(self.p, amplitude, frequency), {"t": tau},
                                 ode, power, 0.0, grid)
 
     def series_integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
         """Integrator on a sample grid with the velocity piecewise constant (control ``u``)."""
-        return self._integrator("series", settings, {"p": self.p, "u": self.v}, self.zdot, self.power,
+        return self._integrator("series", settings, self.p, {"u": self.v}, self.zdot, self.power,
                                 grid[0], list(grid))
 
-    def _integrator(self, name, settings, inputs, ode, power, t0, grid) -> ca.Function:
+    def _integrator(self, name, settings, parameters, inputs, ode, power, t0, grid) -> ca.Function:
         """``name(x0, p[, u]) -> (xf, qf)``: states and the work integral ``qf`` on the grid.
 
-        The work rides along as a fifth state (of scale :data:`WORK_SCALE`) rather than a CVODES
-        quadrature: the same integral, but a third cheaper to integrate (one model call per step
-        fewer). The returned function has the layout of a CasADi integrator with a quadrature.
+        Three things make it cheaper than a plain integrator of the same equations (same results):
+        repeated subexpressions are merged; subexpressions of the parameters alone (plate
+        coefficients, rigidities, areas) are computed once per call instead of at every step, and
+        passed to the integrator as extra parameters; the work rides along as a fifth state (of
+        scale :data:`WORK_SCALE`) instead of a CVODES quadrature, one model call per step fewer.
+        The returned function has the layout of a CasADi integrator with a quadrature.
         """
         work = ca.SX.sym("work")
-        dae = {"x": ca.vertcat(self.z, work), "ode": ca.vertcat(ode, power / WORK_SCALE), **inputs}
+        rates = ca.cse(ca.vertcat(ode, power / WORK_SCALE))
+        rates, constants, definitions = ca.extract_parametric(rates, parameters)
+        constants_of = ca.Function(f"{name}_constants", [parameters], [ca.vertcat(ca.SX(0, 1), *definitions)])
+        dae = {"x": ca.vertcat(self.z, work), "p": ca.vertcat(parameters, *constants), "ode": rates, **inputs}
         integrator = ca.integrator(f"{name}_states", settings.method, dae, t0, grid, settings.casadi_options())
         n = self.z.shape[0]
-        x0 = ca.MX.sym("x0", n)
-        args = {key: ca.MX.sym(key, integrator.sparsity_in(key)) for key in inputs if key != "t"}
-        sol = integrator(x0=ca.vertcat(x0, 0), **args)
-        return ca.Function(name, [x0, *args.values()], [sol["xf"][:n, :], sol["xf"][n, :] * WORK_SCALE],
-                           ["x0", *args], ["xf", "qf"])
+        x0, p = ca.MX.sym("x0", n), ca.MX.sym("p", parameters.shape[0])
+        controls = {key: ca.MX.sym(key, integrator.sparsity_in(key)) for key in inputs if key == "u"}
+        sol = integrator(x0=ca.vertcat(x0, 0), p=ca.vertcat(p, constants_of(p)), **controls)
+        return ca.Function(name, [x0, p, *controls.values()], [sol["xf"][:n, :], sol["xf"][n, :] * WORK_SCALE],
+                           ["x0", "p", *controls], ["xf", "qf"])
 
 
 @lru_cache(maxsize=8)
