@@ -6,7 +6,7 @@ and atol 1e-8 on the scaled states. scipy's ``solve_ivp(method="BDF")`` integrat
 equations (``TwinTubeDamper.equations`` evaluated with numpy floats), on the same scaled states,
 with the same tolerances and its own finite-difference Jacobian. Build time (graph, integrator,
 compilation) is measured apart from integration time; CasADi timings are the best of
-``--repeats`` runs. Usage::
+``--repeats`` interleaved runs (the median is printed too). Usage::
 
     python scripts/bench_simulate.py [--json] [--repeats 20] [--amplitude 0.05] [--frequency 2]
 """
@@ -28,24 +28,30 @@ from shockid.simulate import WORK_SCALE, DamperRig, SolverSettings, SymbolicRig
 
 RTOL, ATOL = 1e-6, 1e-8
 KEPT, DISCARD, POINTS = 2, 1, 200
+GOAL_MS_PER_CYCLE, GOAL_SPEEDUP = 1.5, 50.0  # issue 2: under 1.5 ms per cycle, 50 x scipy BDF
 CASADI_CASES = (("cvodes", False), ("cvodes", True), ("idas", False), ("idas", True))
 
 
-def casadi_case(method: str, jit: bool, amplitude: float, frequency: float, repeats: int) -> dict:
-    """Build once (timed), then integrate ``repeats`` times through the public :class:`DamperRig`."""
-    rig = DamperRig(default_damper(), SolverSettings(method=method, rtol=RTOL, atol=ATOL, jit=jit))
-    first = rig.sine(amplitude, frequency, cycles=KEPT, discard_cycles=DISCARD, points_per_cycle=POINTS)
-    walls = [rig.sine(amplitude, frequency, cycles=KEPT, discard_cycles=DISCARD,
-                      points_per_cycle=POINTS).wall_time_s for _ in range(repeats)]
-    return {
+def sine(rig: DamperRig, amplitude: float, frequency: float):
+    return rig.sine(amplitude, frequency, cycles=KEPT, discard_cycles=DISCARD, points_per_cycle=POINTS)
+
+
+def casadi_cases(amplitude: float, frequency: float, repeats: int) -> list[dict]:
+    """Build each case once (timed), then integrate in ``repeats`` rounds through the public
+    :class:`DamperRig`, one run per case and round, so that machine load affects all cases alike."""
+    rigs = [DamperRig(default_damper(), SolverSettings(method=method, rtol=RTOL, atol=ATOL, jit=jit))
+            for method, jit in CASADI_CASES]
+    firsts = [sine(rig, amplitude, frequency) for rig in rigs]
+    walls = np.array([[sine(rig, amplitude, frequency).wall_time_s for rig in rigs] for _ in range(repeats)])
+    return [{
         "name": f"casadi {method}" + (" jit" if jit else ""),
         "build_s": first.build_time_s,
-        "ms_per_cycle": min(walls) / (KEPT + DISCARD) * 1e3,
-        "ms_per_cycle_median": float(np.median(walls)) / (KEPT + DISCARD) * 1e3,
+        "ms_per_cycle": float(walls[:, i].min()) / (KEPT + DISCARD) * 1e3,
+        "ms_per_cycle_median": float(np.median(walls[:, i])) / (KEPT + DISCARD) * 1e3,
         "peak_compression_force_N": first.peak_compression_force,
         "peak_rebound_force_N": first.peak_rebound_force,
         "energy_per_cycle_J": first.energy_per_cycle,
-    }
+    } for i, ((method, jit), first) in enumerate(zip(CASADI_CASES, firsts))]
 
 
 def scipy_bdf_case(amplitude: float, frequency: float) -> dict:
@@ -104,11 +110,12 @@ def graph_build_time() -> float:
 
 def run(amplitude: float, frequency: float, repeats: int) -> dict:
     graph = graph_build_time()
-    cases = [casadi_case(method, jit, amplitude, frequency, repeats) for method, jit in CASADI_CASES]
+    cases = casadi_cases(amplitude, frequency, repeats)
     cases.append(scipy_bdf_case(amplitude, frequency))
     baseline = cases[-1]["ms_per_cycle"]
     for case in cases:
         case["speedup_vs_scipy_bdf"] = baseline / case["ms_per_cycle"]
+        case["meets_goal"] = case["ms_per_cycle"] < GOAL_MS_PER_CYCLE and case["speedup_vs_scipy_bdf"] >= GOAL_SPEEDUP
     difference = peak_agreement(cases)
     return {
         "test": {"amplitude_m": amplitude, "frequency_Hz": frequency, "cycles_simulated": KEPT + DISCARD,
@@ -130,6 +137,9 @@ def print_table(report: dict) -> None:
     for c in report["cases"]:
         print(f"{c['name']:<24}{c['build_s']:>9.3f}{c['ms_per_cycle']:>10.3f}{c['ms_per_cycle_median']:>9.3f}"
               f"{c['speedup_vs_scipy_bdf']:>8.1f}{c['peak_compression_force_N']:>11.2f}{c['peak_rebound_force_N']:>10.2f}")
+    meeting = [c["name"] for c in report["cases"] if c["meets_goal"]]
+    print(f"goal (< {GOAL_MS_PER_CYCLE:g} ms per cycle and >= {GOAL_SPEEDUP:g} x scipy BDF) met by: "
+          + (", ".join(meeting) if meeting else "none"))
     verdict = "agree" if report["peaks_agree"] else "DISAGREE"
     print(f"peak forces {verdict}: largest relative difference {report['max_peak_force_relative_difference']:.1e}")
 
