@@ -16,19 +16,22 @@ def _pyplot():
     return plt
 
 
-def plot_displacements(curves, path: Path, title: str = "", road=None) -> Path:
-    """Displacement histories: ``curves`` is a list of ``(label, time [s], displacement [m])``;
-    ``road`` an optional ``(time, height)`` drawn dashed (seed Figs 9-12)."""
+def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None) -> Path:
+    """Displacement histories: ``curves`` is a list of ``(label, time [s], displacement [m])``, each
+    optionally with a fourth item, a dict of matplotlib line options;
+    ``road`` an optional ``(time, height)`` drawn dashed (seed Figs 9-12); ``xlim`` a time range [s]."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     if road is not None:
         ax.plot(road[0], road[1] * 100, "k--", lw=1, label="road")
-    for label, t, x in curves:
-        ax.plot(t, x * 100, label=label)
+    for label, t, x, *style in curves:
+        ax.plot(t, x * 100, label=label, **(style[0] if style else {}))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("displacement [cm] (up +, from static equilibrium)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
     if title:
         ax.set_title(title)
     return save_figure(fig, path)
