@@ -27,7 +27,7 @@ _ROLE_WORDS = {
                      "weg", "desplazamiento", "extension"),
     "velocity": ("velocity", "vel", "speed", "v", "geschwindigkeit", "velocidad"),
     "force": ("force", "load", "f", "kraft", "fuerza", "loadcell"),
-    "temperature": ("temperature", "temp", "t_oil", "oil_temp"),
+    "temperature": ("temperature", "temp"),
 }
 # spellings seen in rig exports -> key of shockid.units.UNITS
 _UNIT_ALIASES = {
@@ -36,13 +36,16 @@ _UNIT_ALIASES = {
     "millimetres": "mm", "meter": "m", "meters": "m", "metre": "m", "metres": "m", "inch": "in",
     "inches": "in", '"': "in", "mm/sec": "mm/s", "mm_s": "mm/s", "mmps": "mm/s", "mps": "m/s",
     "m/sec": "m/s", "m_s": "m/s", "in/sec": "in/s", "in_s": "in/s", "ips": "in/s", "lb": "lbf",
-    "lbs": "lbf", "newton": "n", "newtons": "n", "dan": "dan",
+    "lbs": "lbf", "newton": "n", "newtons": "n",
 }
+# units rig exports use that shockid.units does not list: key -> (dimension, factor to SI)
+_EXTRA_UNITS = {"dan": ("force", 10.0)}  # decanewton, common on European rigs
 # temperatures need an offset, which shockid.units (factors only) does not hold: kelvin inside
 TEMPERATURE_UNITS = {"k": (1.0, 0.0), "c": (1.0, 273.15), "°c": (1.0, 273.15), "degc": (1.0, 273.15),
                      "f": (5 / 9, 273.15 - 32 * 5 / 9),
                      "°f": (5 / 9, 273.15 - 32 * 5 / 9), "degf": (5 / 9, 273.15 - 32 * 5 / 9)}
 TIMESTAMP_UNIT = "iso"
+RAW_UNITS = ("v", "mv", "counts", "cts", "-", "")  # of channels the reader ignores
 
 _BRACKETED = re.compile(r"^(.*?)\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
 
@@ -83,9 +86,9 @@ def to_si(role: str, unit: str | None) -> tuple[float, float]:
     if role == "time" and unit.strip().lower() == TIMESTAMP_UNIT:
         return 1.0, 0.0
     key = canonical_unit(unit)
-    if key == "dan":  # decanewton, common on European rigs
-        return 10.0, 0.0
     dimension = DIMENSION_OF_ROLE[role]
+    if key in _EXTRA_UNITS and _EXTRA_UNITS[key][0] == dimension:
+        return _EXTRA_UNITS[key][1], 0.0
     if key not in UNITS:
         known = ", ".join(sorted(k for k, (dim, _) in UNITS.items() if dim == dimension))
         raise InputError(f"unknown unit '{unit}' for {role} (known {dimension} units: {known})")
@@ -106,7 +109,13 @@ def split_header(label: str) -> tuple[str, str | None]:
 
 def _is_known_unit(unit: str) -> bool:
     key = canonical_unit(unit)
-    return bool(key) and (key in UNITS or key == "dan" or key in TEMPERATURE_UNITS)
+    return bool(key) and (key in UNITS or key in _EXTRA_UNITS or key in TEMPERATURE_UNITS)
+
+
+def looks_like_unit(text: str) -> bool:
+    """Whether a cell of a units row names a unit (known, a raw one such as ``V``, or blank)."""
+    text = text.strip().strip("[]()")
+    return _is_known_unit(text) or canonical_unit(text) in RAW_UNITS + (TIMESTAMP_UNIT,)
 
 
 def role_of_name(name: str) -> str | None:
@@ -224,7 +233,7 @@ def why_missing(role: str, labels: list[str] | None, units_row: list[str] | None
     if labels is None:
         return ""
     for label, (name, unit) in zip(labels, parse_header(labels, units_row)):
-        if role_of_name(name) == role and unit is not None and not _unit_fits(role, unit):
+        if role_of_name(name) == role and unit is not None:
             try:
                 to_si(role, unit)
             except InputError as err:

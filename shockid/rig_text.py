@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .rig_columns import looks_like_unit
 
 COMMENT_PREFIXES = ("#", "%", "//")
 _NUMBER = re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$")
@@ -49,21 +50,21 @@ class RigTable:
 
     def numbers(self, column: int) -> np.ndarray:
         """The cells of ``column`` as finite floats; the first bad cell raises :class:`InputError`."""
-        cells = [row[column] for row in self.rows]
-        if self.decimal_comma:
-            cells = [c.replace(",", ".") for c in cells]
+        raw = [row[column].strip() for row in self.rows]
+        cells = [c.replace(",", ".") for c in raw] if self.decimal_comma else raw
         try:
             values = np.array(cells, dtype=float)
         except ValueError:
-            values = None
-        if values is not None and np.all(np.isfinite(values)):
-            return values
-        for i, cell in enumerate(cells):
-            if not _NUMBER.match(cell.strip()):
-                found = f"'{cell.strip()}'" if cell.strip() else "an empty cell"
-                raise InputError(f"{self.where(i, column)}: expected a number, found {found}")
-        bad = int(np.flatnonzero(~np.isfinite(values))[0])
-        raise InputError(f"{self.where(bad, column)}: expected a finite number, found '{cells[bad]}'")
+            for i, cell in enumerate(cells):
+                if not _NUMBER.match(cell):
+                    found = f"'{raw[i]}'" if raw[i] else "an empty cell"
+                    raise InputError(f"{self.where(i, column)}: expected a number, found {found}") from None
+            values = np.array([float(c) for c in cells])
+        finite = np.isfinite(values)
+        if not np.all(finite):
+            bad = int(np.flatnonzero(~finite)[0])
+            raise InputError(f"{self.where(bad, column)}: expected a finite number, found '{raw[bad]}'")
+        return values
 
     def timestamps(self, column: int) -> np.ndarray:
         """ISO timestamps of ``column`` as seconds since the first one."""
@@ -175,7 +176,7 @@ def _header(before: list[str], delimiter: str, n_fields: int) -> tuple[list[str]
                   if cells is not None]
     if not candidates:
         return None, None
-    if len(candidates) == 2 and _looks_like_units(candidates[1]):
+    if len(candidates) == 2 and all(looks_like_unit(cell) for cell in candidates[1]):
         return candidates[0], candidates[1]
     return candidates[-1], None
 
@@ -188,11 +189,3 @@ def _split_header_line(line: str, delimiter: str, n_fields: int) -> list[str] | 
         if len(cells) != n_fields:
             cells = re.sub(r"\s+([\[(])", r"\1", line.strip()).split()
     return cells if len(cells) == n_fields else None
-
-
-def _looks_like_units(cells: list[str]) -> bool:
-    from .rig_columns import canonical_unit, TEMPERATURE_UNITS
-    from .units import UNITS
-
-    keys = [canonical_unit(c.strip("[]()")) for c in cells]
-    return all(k in UNITS or k in TEMPERATURE_UNITS or k in ("iso", "dan", "v", "counts") for k in keys)

@@ -140,7 +140,7 @@ def good_lines(sim):
 @pytest.mark.parametrize("change, message", [
     (lambda L: L[:1] + [L[1].rsplit(",", 1)[0] + ",abc"] + L[2:],
      r"line 2, column 2 \('force \[N\]'\): expected a number, found 'abc'"),
-    (lambda L: L[:5] + [L[5].rsplit(",", 1)[0] + ",NaN"] + L[6:], r"line 6, column 2 .*expected a number, found 'NaN'"),
+    (lambda L: L[:5] + [L[5].rsplit(",", 1)[0] + ",NaN"] + L[6:], r"line 6, column 2 .*expected a finite number, found 'NaN'"),
     (lambda L: L[:5] + [L[5].rsplit(",", 1)[0] + ","] + L[6:], r"line 6: expected 3 cells"),
     (lambda L: L[:7] + [L[6]] + L[8:], r"line 8, column 0 .*time is duplicated"),
     (lambda L: L[:7] + [L[9], L[8], L[7]] + L[10:], r"line 9, column 0 .*time goes back"),
