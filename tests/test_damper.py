@@ -7,6 +7,7 @@ good to ~1e-5 N); where a default-tolerance run is used the assertion is a few p
 from __future__ import annotations
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -230,6 +231,7 @@ def test_sine_integrator_layout_and_parameter_derivative():
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="jit needs a C compiler (gcc)")
 def test_jit_compiled_model_gives_the_same_loop():
     """SolverSettings(jit=True) compiles the same expressions with gcc: same forces, to solver accuracy."""
     plain = DamperRig(default_damper(), TIGHT).sine(0.025, 2.0, cycles=1)
