@@ -10,7 +10,7 @@ the cycles (:mod:`shockid.cycles`) and checks the force polarity.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -79,6 +79,7 @@ class Measurement:
         cycles = analyse_cycles(time, displacement, discard_cycles, source)
         offset = cycles.sine.offset if recenter else 0.0
         displacement = displacement - offset
+        cycles.sine = replace(cycles.sine, offset=cycles.sine.offset - offset)  # describes the stored stroke
         if velocity is None:
             velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1), "derived"
         else:

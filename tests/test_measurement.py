@@ -109,6 +109,7 @@ def test_reference_series_frequency_and_amplitude_within_one_percent(reference_t
         assert m.amplitude == pytest.approx(amplitude, rel=1e-4)
         assert m.sign_source == "file" and len(m.cycles.kept) == 2
         assert m.displacement_offset == pytest.approx(0.095, abs=1e-5)
+        assert m.cycles.sine.offset == 0.0  # the sine describes the re-centred displacement
         assert m.peak_velocity == pytest.approx(2 * np.pi * frequency * amplitude, rel=0.01)
         assert m.warnings == [] and m.temperature is not None
         assert 296 < m.temperature.mean() < 299  # oil temperature in kelvin
