@@ -31,6 +31,7 @@ from .vehicle_params import VehicleParameters
 VEHICLE_STATES = ("unsprung_displacement", "unsprung_velocity", "sprung_displacement", "sprung_velocity")
 VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # m, m/s: the integrator sees O(1) numbers
 WORK_NAMES = ("road_work", "damper_work", "tyre_damping_work")  # J
+WORK_SCALE = 100.0  # J: the work integrals are extra states of this scale (cheaper than quadratures)
 OUTPUT_NAMES = (
     "road_height", "road_velocity",
     "unsprung_displacement", "unsprung_velocity", "unsprung_acceleration",
@@ -71,7 +72,7 @@ def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector):
 
 
 class SymbolicQuarterCar:
-    """Scaled CasADi rates, quadratures and outputs for one damper and road structure."""
+    """Scaled CasADi rates, work rates and outputs for one damper and road structure."""
 
     def __init__(self, law, road: Road):
         self.scales = VEHICLE_SCALES + tuple(law.internal_scales)
@@ -86,18 +87,21 @@ class SymbolicQuarterCar:
         xo, vo = road.profile(self.t, road_p)
         rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper)
         self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
-        self.quad = ca.vertcat(*powers)
+        self.power = ca.vertcat(*powers)
         # outputs take the road as inputs (sampled in numpy): no road parameters in the map
         xo_in, vo_in, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
         _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:])
         self.outputs = ca.Function("outputs", [self.z, xo_in, vo_in, pv],
                                    [ca.vertcat(*[outputs[k] for k in self.output_names])])
         internal0 = law.initial_internal(damper)
-        z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)]
+        z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)] + [0.0] * len(WORK_NAMES)
         self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])
 
     def integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
-        dae = {"x": self.z, "t": self.t, "p": self.p, "ode": self.zdot, "quad": self.quad}
+        """States ``[z; work / WORK_SCALE]`` on ``grid``; parameters ``[vehicle; damper; road]``."""
+        work = ca.SX.sym("work", len(WORK_NAMES))
+        dae = {"x": ca.vertcat(self.z, work), "t": self.t, "p": self.p,
+               "ode": ca.cse(ca.vertcat(self.zdot, self.power / WORK_SCALE))}
         return ca.integrator("quarter_car", settings.method, dae, grid[0], list(grid), settings.casadi_options())
 
 
@@ -159,13 +163,15 @@ class QuarterCar:
             raise IntegratorError(f"{self.settings.method.upper()} failed on the quarter car "
                                   f"({road.kind} road): {reason}") from None
         wall = _time.perf_counter() - t0
-        z = np.asarray(sol["xf"])
+        states = np.asarray(sol["xf"])
+        n = len(symbolic.scales)
+        z = states[:n]
         time = np.asarray(grid)
         xo, vo = road.sample(time)
         p_car = p[:p.size - road.values.size]
         out = np.asarray(symbolic.outputs.map(time.size)(z, xo[None, :], vo[None, :], p_car))
         signals = {name: out[i] for i, name in enumerate(symbolic.output_names)}
-        work = {name: np.asarray(sol["qf"])[i] for i, name in enumerate(WORK_NAMES)}
+        work = {name: states[n + i] * WORK_SCALE for i, name in enumerate(WORK_NAMES)}
         return QuarterCarResult(time=time, signals=signals, work=work, road=road, vehicle=self.vehicle,
                                 damper=self.damper.describe(), integrator=self.settings.method,
                                 build_time_s=build, wall_time_s=wall)
