@@ -7,6 +7,8 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shockid.physics.disc import curtain_area, edge_deflection, plate_coefficient, stack_rigidity, valve_lift
 from shockid.physics.gas import gas_pressure
@@ -137,3 +139,27 @@ def test_entrained_air_adds_isothermal_gas_compliance(p):
     expected = 1 / (1 / bulk + alpha * 101325.0 / p**2)
     # pressures from 20 kPa (air-dominated, B_eff ~ 4 MPa) to 5 MPa (liquid-dominated)
     assert effective_bulk_modulus(np.float64(p), 870.0, bulk, alpha, 101325.0) == pytest.approx(expected, rel=1e-2)
+
+
+@settings(max_examples=200, deadline=None)
+@given(beta=st.floats(0.05, 0.95), step=st.floats(1e-3, 0.04), nu=st.floats(0.0, 0.49))
+def test_plate_stiffens_as_the_clamp_grows(beta, step, nu):
+    """A wider clamp leaves a narrower, stiffer annulus: K falls monotonically with b/a, and stays positive."""
+    assert 0 < plate_coefficient(beta + step, nu) < plate_coefficient(beta, nu)
+
+
+@settings(max_examples=200, deadline=None)
+@given(areas=st.lists(st.floats(1e-8, 1e-4), min_size=1, max_size=5))
+def test_series_area_is_below_its_smallest_element(areas):
+    """Restrictions in series pass less than the tightest one alone, and at least 1/sqrt(n) of it."""
+    equivalent = series_area(areas)
+    assert equivalent <= min(areas) * (1 + 1e-12)
+    assert equivalent >= min(areas) / math.sqrt(len(areas)) * (1 - 1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=st.floats(1.0, 1e7), factor=st.floats(1.01, 10.0))
+def test_orifice_flow_grows_with_pressure_between_sqrt_and_linear(dp, factor):
+    low = orifice_mass_flow(CD, AREA, dp, RHO, DP_T)
+    high = orifice_mass_flow(CD, AREA, factor * dp, RHO, DP_T)
+    assert math.sqrt(factor) * (1 - 1e-12) <= high / low <= factor * (1 + 1e-12)
