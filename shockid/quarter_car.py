@@ -40,19 +40,24 @@ OUTPUT_NAMES = (
 )
 
 
-def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector):
+def static_damper_force(law, damper_vector):
+    """The damper's force at rest at mid-stroke [N] (the twin-tube damper's gas rod force)."""
+    force, _, _ = law.force_and_rates(0.0, 0.0, law.initial_internal(damper_vector), damper_vector)
+    return force
+
+
+def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_force):
     """``(rates, outputs, powers)`` of the quarter car in SI, for numbers or CasADi symbols.
 
     ``state = [x1, v1, x2, v2, *damper internal states]``; road height ``xo`` [m] and velocity
-    ``vo`` [m/s]; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``; ``powers`` = road power on the tyre, power
-    absorbed by the damper, tyre damping power [W].
+    ``vo`` [m/s]; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``; ``static_force`` = :func:`static_damper_force`;
+    ``powers`` = road power on the tyre, power absorbed by the damper, tyre damping power [W].
     """
     ms, mu, ks, kt, ct = (vehicle[i] for i in range(5))
     x1, v1, x2, v2 = state[:4]
     internal = list(state[4:])
     stroke, stroke_velocity = x1 - x2, v1 - v2
     force, internal_rates, damper_outputs = law.force_and_rates(stroke, stroke_velocity, internal, damper_vector)
-    static_force, _, _ = law.force_and_rates(0.0, 0.0, law.initial_internal(damper_vector), damper_vector)
     damper_dynamic = force - static_force
     spring = ks * (x2 - x1)
     tyre = kt * (xo - x1) + ct * (vo - v1)
@@ -85,12 +90,14 @@ class SymbolicQuarterCar:
         vehicle, damper, road_p = self.p[:n_v], self.p[n_v:n_v + n_d], self.p[n_v + n_d:]
         state = [self.z[i] * s for i, s in enumerate(self.scales)]
         xo, vo = road.profile(self.t, road_p)
-        rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper)
+        rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper,
+                                                 static_damper_force(law, damper))
         self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
         self.power = ca.vertcat(*powers)
         # outputs take the road as inputs (sampled in numpy): no road parameters in the map
         xo_in, vo_in, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
-        _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:])
+        _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:],
+                                              static_damper_force(law, pv[n_v:]))
         self.outputs = ca.Function("outputs", [self.z, xo_in, vo_in, pv],
                                    [ca.vertcat(*[outputs[k] for k in self.output_names])])
         internal0 = law.initial_internal(damper)
@@ -183,4 +190,5 @@ def linear_quarter_car(damping: float, rebound: float | None = None, vehicle: Ve
     return QuarterCar(vehicle, LinearDamper(damping, rebound), settings)
 
 
-__all__ = ["QuarterCar", "LinearDamper", "NonlinearDamper", "linear_quarter_car", "quarter_car_equations"]
+__all__ = ["QuarterCar", "LinearDamper", "NonlinearDamper", "linear_quarter_car", "quarter_car_equations",
+           "static_damper_force"]

@@ -1,0 +1,101 @@
+"""Benchmark: the quarter car with the nonlinear twin-tube damper, shockid (CasADi CVODES) vs scipy.
+
+Two cases, the bundled damper on the seed's Table 1 vehicle: a 3 s run over the seed's bump
+(5 cm x 0.2 m at 2.5 m/s) and a 500 m ISO 8608 class C road at 20 m/s (25 s). scipy's
+``solve_ivp(method="BDF")`` integrates the same equations (:func:`quarter_car_equations` with
+``TwinTubeDamper.equations`` and the road evaluated on numpy floats), on the same scaled states with
+the same work states, the same tolerances and its own finite-difference Jacobian, with output on
+the same 1 kHz grid. shockid's time is the integration of a cached integrator (best of
+``--repeats``); its one-off build is printed apart. Usage::
+
+    python scripts/bench_quarter_car.py [--json] [--repeats 5] [--road-length 500]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from shockid.quarter_car import WORK_SCALE, QuarterCar, quarter_car_equations, static_damper_force
+from shockid.road import Bump, iso8608
+
+GOAL_SPEEDUP = 30.0  # issue 5: at least 30 times faster than scipy solve_ivp
+
+
+def scipy_run(car: QuarterCar, road, duration: float) -> tuple[float, np.ndarray, object]:
+    """Wall time [s], sprung displacement on the grid and the solve_ivp solution."""
+    from scipy.integrate import solve_ivp
+
+    law = car.damper
+    scales = np.array(car.symbolic(road).scales)
+    vehicle, damper = car.vehicle_values, law.values
+    static = float(static_damper_force(law, damper))
+    n = scales.size
+
+    def rhs(t, y):
+        state = list(y[:n] * scales)
+        xo, vo = road.profile(t, road.values)
+        rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper, static)
+        return np.concatenate([np.array(rates, dtype=float) / scales, np.array(powers, dtype=float) / WORK_SCALE])
+
+    y0 = np.concatenate([np.asarray(car.symbolic(road).initial(car.parameter_vector(road))).ravel()])
+    grid = np.linspace(0.0, duration, int(round(duration * 1000)) + 1)
+    t0 = time.perf_counter()
+    sol = solve_ivp(rhs, (0.0, duration), y0, method="BDF", t_eval=grid,
+                    rtol=car.settings.rtol, atol=car.settings.atol)
+    wall = time.perf_counter() - t0
+    if not sol.success:
+        raise RuntimeError(f"solve_ivp failed: {sol.message}")
+    return wall, sol.y[2] * scales[2], sol
+
+
+def casadi_run(car: QuarterCar, road, duration: float, repeats: int) -> dict:
+    first = car.simulate(road, duration=duration)
+    walls = [car.simulate(road, duration=duration).wall_time_s for _ in range(repeats)]
+    return {"result": first, "build_s": first.build_time_s, "wall_s": min(walls), "median_s": float(np.median(walls))}
+
+
+def case(name: str, road, duration: float, repeats: int) -> dict:
+    car = QuarterCar()
+    shockid = casadi_run(car, road, duration, repeats)
+    scipy_wall, scipy_sprung, sol = scipy_run(car, road, duration)
+    sprung = shockid["result"]["sprung_displacement"]
+    return {
+        "case": name, "simulated_s": duration,
+        "shockid_wall_s": shockid["wall_s"], "shockid_median_s": shockid["median_s"],
+        "shockid_build_s": shockid["build_s"], "scipy_bdf_wall_s": scipy_wall,
+        "scipy_rhs_evaluations": int(sol.nfev), "scipy_jacobians": int(sol.njev),
+        "speedup": scipy_wall / shockid["wall_s"],
+        "sprung_max_difference_rel": float(np.max(np.abs(sprung - scipy_sprung)) / np.max(np.abs(sprung))),
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument("--repeats", type=int, default=5, help="shockid runs per case (best is kept)")
+    parser.add_argument("--road-length", type=float, default=500.0, help="ISO 8608 road length [m]")
+    args = parser.parse_args(argv)
+    speed = 20.0
+    rows = [
+        case("bump 5 cm x 0.2 m at 2.5 m/s, 3 s", Bump(0.05, 0.2, 2.5), 3.0, args.repeats),
+        case(f"ISO 8608 class C, {args.road_length:g} m at {speed:g} m/s", iso8608("C", speed, args.road_length, seed=1),
+             args.road_length / speed, max(1, args.repeats // 2)),
+    ]
+    if args.json:
+        print(json.dumps({"goal_speedup": GOAL_SPEEDUP, "cases": rows}, indent=2))
+        return 0
+    for r in rows:
+        verdict = "meets" if r["speedup"] >= GOAL_SPEEDUP else "misses"
+        print(f"{r['case']}: shockid {r['shockid_wall_s'] * 1e3:.1f} ms (build {r['shockid_build_s'] * 1e3:.0f} ms), "
+              f"scipy BDF {r['scipy_bdf_wall_s']:.2f} s ({r['scipy_rhs_evaluations']} evaluations): "
+              f"{r['speedup']:.0f} x faster ({verdict} the {GOAL_SPEEDUP:.0f} x goal); "
+              f"sprung difference {r['sprung_max_difference_rel']:.1e} of its peak")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
