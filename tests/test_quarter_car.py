@@ -129,3 +129,20 @@ def test_cli_quarter_car_errors_name_the_option(capsys):
     assert "missing length, speed" in capsys.readouterr().err
     assert main(["simulate", "quarter-car", "--rebound-damping", "2000", "--road", "step:height=0.05"]) == 2
     assert "--linear-damping" in capsys.readouterr().err
+
+
+def test_cli_quarter_car_reads_an_identified_model(tmp_path, capsys):
+    from shockid.damper_params import default_damper
+    from shockid.model_file import IdentifiedModel
+    from shockid.params import with_values
+
+    path = tmp_path / "model.json"
+    parameters = with_values(default_damper(), {"friction.coulomb_force": 40.0})
+    IdentifiedModel(parameters=parameters, theta_names=["friction.coulomb_force"],
+                    theta_covariance=np.zeros((1, 1))).save(path)
+    assert main(["simulate", "quarter-car", "--model", str(path), "--road", "step:height=0.05", "--json"]) == 0
+    with_friction = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "quarter-car", "--road", "step:height=0.05", "--json"]) == 0
+    bundled = json.loads(capsys.readouterr().out)
+    assert with_friction["damper"] == bundled["damper"] == "nonlinear twin-tube damper"
+    assert with_friction["sprung"]["peak_m"] != pytest.approx(bundled["sprung"]["peak_m"], rel=1e-6)
