@@ -239,3 +239,30 @@ def test_jit_compiled_model_gives_the_same_loop():
     assert compiled.build_time_s > plain.build_time_s  # it really compiled
     assert np.max(np.abs(compiled.force - plain.force)) < 1e-3
     assert compiled.energy_per_cycle == pytest.approx(plain.energy_per_cycle, rel=1e-7)
+
+
+def test_closed_valves_make_a_linear_damper_with_pi_c_omega_x2_energy():
+    """Valves held shut (1 mm preload) and a 1 MPa orifice transition leave only the bleeds in their
+    linear range: F = F_gas + c v with c = A_rod^2 / G_base + A_rs^2 / G_piston, where the
+    conductance of an area A is G = cd A sqrt(2 / (rho dp_t)); a cycle dissipates pi c omega X^2."""
+    from shockid.physics.orifice import series_area
+
+    d = default_damper()
+    shut = {f"{valve}.preload": 1e-3 for valve in ("rebound_valve", "bypass_valve", "compression_valve", "check_valve")}
+    linear = with_values(d, {**shut, "smoothing.orifice_transition_pressure": 1e6, "smoothing.lift_width": 1e-9})
+    per_area = d.cd * math.sqrt(2 / (d.oil.density * 1e6))
+    piston = per_area * (series_area([d.rebound_valve.bleed_area, *d.rebound_valve.port_areas])
+                         + series_area([d.bypass_valve.bleed_area, *d.bypass_valve.port_areas]))
+    base = per_area * series_area([d.compression_valve.bleed_area, *d.compression_valve.port_areas])
+    annulus = math.pi / 4 * (0.030**2 - 0.020**2)
+    damping = A_ROD**2 / base + annulus**2 / piston  # 23.9 kN s/m
+    rig = DamperRig(linear, TIGHT)
+    for frequency, amplitude in ((0.1, 1e-3), (0.2, 1e-3), (0.5, 0.2e-3)):  # pressure drops < 60 kPa
+        result = rig.sine(amplitude, frequency, cycles=1)
+        omega = 2 * math.pi * frequency
+        assert result.energy_per_cycle == pytest.approx(math.pi * damping * omega * amplitude**2, rel=2e-3)
+    # pointwise, the oil's compliance adds an out-of-phase (Maxwell) term -c tau dv/dt, tau ~ 4 ms,
+    # which dissipates nothing: 0.3 % of c v_max at 0.1 Hz, growing as omega^2
+    result = rig.sine(1e-3, 0.1, cycles=1)
+    viscous = result.force - gas_force(result)
+    assert np.max(np.abs(viscous - damping * result.velocity)) < 5e-3 * damping * 2 * math.pi * 0.1 * 1e-3
