@@ -105,9 +105,10 @@ def transient_metrics(t, y, road_height, amplitude: float, start: float, input_e
 def bump_tracking(t, unsprung, bump) -> dict:
     """Unsprung response against a :class:`shockid.road.Bump`: peak ratio and phase of the peak [deg]
     (negative: the wheel's peak lags the bump's crest), ``phase = -omega_b (t_peak - t_crest)``."""
-    value, time = peak(t, unsprung)
+    sign = 1.0 if bump.height >= 0 else -1.0  # a pothole: the wheel's lowest point
+    value, time = peak(t, sign * unsprung)
     return {
-        "unsprung_peak_ratio": value / bump.height,
+        "unsprung_peak_ratio": sign * value / bump.height,
         "unsprung_phase_deg": -math.degrees(bump.omega * (time - bump.peak_time)),
     }
 

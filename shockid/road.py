@@ -68,7 +68,7 @@ class Road:
 
     ``kind`` and the length of ``values`` fix the structure (one cached integrator per structure).
     ``amplitude`` [m] is the reference height of the metrics (step height, bump height, sine or
-    random-road RMS), ``start`` [s] the time the input begins, ``end`` [s] the end of the input's
+    random-road RMS; 1 m for a level road), ``start`` [s] the time the input begins, ``end`` [s] the end of the input's
     natural duration and ``stationary_from`` [s] the time after which ride statistics are taken.
     """
 
@@ -105,7 +105,7 @@ class Step(Road):
     def __init__(self, height: float, ramp: float = 5e-3, start: float = 0.0):
         if ramp <= 0:
             raise InputError(f"step ramp = {ramp:g} s must be positive (a short smooth ramp, e.g. 5ms)")
-        super().__init__([height, ramp, start], abs(height), start, start + ramp, start)
+        super().__init__([height, ramp, start], abs(height) or 1.0, start, start + ramp, start)
         self.height = float(height)
 
     def profile(self, t, vector):
@@ -126,7 +126,7 @@ class Bump(Road):
         self.height, self.length, self.speed = float(height), float(length), float(speed)
         self.omega = math.pi * speed / length  # rad/s, seed omega_b
         self.crossing_time = length / speed
-        super().__init__([height, self.omega, start], abs(height), start, start + self.crossing_time, start)
+        super().__init__([height, self.omega, start], abs(height) or 1.0, start, start + self.crossing_time, start)
 
     @property
     def peak_time(self) -> float:
