@@ -21,14 +21,20 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _velocity_note(source: str) -> str:
+    from .signals import DERIVATIVE_METHOD
+
+    return f"derived from displacement ({DERIVATIVE_METHOD})" if source == "derived" else "from the file"
+
+
 def _describe(m) -> list[str]:
     s = m.summary()
     lines = [
         f"{s['file']}:",
         *(f"  {c}" for c in s["columns"]),
         f"  {s['sample_rate_Hz']:.4g} Hz sampling, {m.time.size} samples; sign {s['sign_convention']} "
-        f"({s['sign_source']}); velocity {s['velocity_source']}; stroke re-centred by "
-        f"{s['displacement_offset_m'] * 1e3:.3f} mm",
+        f"({s['sign_source']}); stroke re-centred by {s['displacement_offset_m'] * 1e3:.3f} mm",
+        f"  velocity {_velocity_note(s['velocity_source'])}",
         f"  sine {s['amplitude_m'] * 1e3:.3f} mm at {s['frequency_Hz']:.4f} Hz, peak velocity "
         f"{s['peak_velocity_m_s']:.4f} m/s; {s['cycles_found']} cycles found, {s['cycles']} kept "
         f"(cycles {s['kept_cycles'][0]}-{s['kept_cycles'][-1]})",

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 WINDOW_PER_PERIOD = 1 / 20  # smoothing window as a share of the test period
+DERIVATIVE_METHOD = "Savitzky-Golay cubic over 1/20 period, centred: no lag"
 POLYORDER = 3
 MAX_REFINE_SAMPLES = 20000
 
