@@ -156,7 +156,9 @@ def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
 
 
 class _Objective:
-    """Residuals and Jacobian with a one-point cache and failure accounting."""
+    """Residuals and Jacobian with a small cache of recent points and failure accounting."""
+
+    CACHE_SIZE = 8  # IPOPT asks for cost, gradient and Hessian at alternating points
 
     def __init__(self, problem: FitProblem, progress=None):
         self.problem = problem
@@ -165,11 +167,11 @@ class _Objective:
         self.weights = problem.residual_weights()
         self.failures = 0
         self.evaluations = 0
-        self._key = None
+        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def evaluate(self, theta: np.ndarray):
         key = theta.tobytes()
-        if key != self._key:
+        if key not in self._cache:
             self.evaluations += 1
             try:
                 parts = self.problem.model_forces(theta)
@@ -182,10 +184,12 @@ class _Objective:
                 self.failures += 1
                 r = np.full(self.size, FAILURE_RESIDUAL)
                 J = np.zeros((r.size, theta.size))
-            self._key, self._value = key, (r, J)
+            if len(self._cache) >= self.CACHE_SIZE:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = (r, J)
             if self.progress is not None:
                 self.progress(self.evaluations, float(r @ r))
-        return self._value
+        return self._cache[key]
 
     def residual(self, theta):
         return self.evaluate(np.asarray(theta, dtype=float))[0]

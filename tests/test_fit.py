@@ -1,0 +1,163 @@
+"""Parameter identification: recovery of known parameters from seeded synthetic rig data."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from shockid.damper_params import default_damper
+from shockid.errors import ParameterError
+from shockid.fit import FitProblem, fit, loop_forces
+from shockid.fit_data import prepare_sine_loop
+from shockid.model_file import IdentifiedModel, load_model
+from shockid.params import with_values
+from shockid.simulate import DamperRig, SolverSettings
+
+FREE = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area", "rebound_valve.stack",
+        "compression_valve.bleed_area")
+TIGHT = SolverSettings(rtol=1e-9, atol=1e-11)
+
+
+def _truth():
+    truth = with_values(default_damper(), {"gas.charge_pressure": 0.45e6, "friction.coulomb_force": 40.0,
+                                           "rebound_valve.bleed_area": 3e-7, "compression_valve.bleed_area": 1.5e-7})
+    return with_values(truth, {"rebound_valve.stack": tuple(1.1 * t for t in truth.rebound_valve.stack)})
+
+
+def _true_values(parameters) -> dict[str, float]:
+    """The free quantities of a parameter set (the stack as its first shim's thickness)."""
+    return {"gas.charge_pressure": parameters.gas.charge_pressure,
+            "friction.coulomb_force": parameters.friction.coulomb_force,
+            "rebound_valve.bleed_area": parameters.rebound_valve.bleed_area,
+            "rebound_valve.stack": parameters.rebound_valve.stack[0],
+            "compression_valve.bleed_area": parameters.compression_valve.bleed_area}
+
+
+def _relative_stderr(result, name: str) -> float:
+    e = result.estimates[name]
+    return e.stderr / abs(e.value)
+
+
+def _loops(parameters, tests=((0.05, 1.0), (0.05, 3.0), (0.025, 2.0), (0.05, 5.0)), noise=0.0, seed=0):
+    """Rig-like records: 3 cycles from rest, 300 samples per cycle, optional relative force noise."""
+    rig = DamperRig(parameters, TIGHT)
+    rng = np.random.default_rng(seed)
+    loops = []
+    for amplitude, frequency in tests:
+        r = rig.sine(amplitude, frequency, cycles=3, points_per_cycle=300, discard_cycles=0)
+        force = r.force + noise * np.max(np.abs(r.force)) * rng.standard_normal(r.force.size)
+        loops.append(prepare_sine_loop(r.time, r.displacement, force, name=f"{amplitude * 1e3:g}mm_{frequency:g}Hz"))
+    return loops
+
+
+def _start(truth, factor=1.3, names=FREE):
+    """The truth with the ``names`` parameters ``factor`` off (a tuple: every entry)."""
+    values = {k: v * factor for k, v in _true_values(truth).items() if k in names and k != "rebound_valve.stack"}
+    if "rebound_valve.stack" in names:
+        values["rebound_valve.stack"] = tuple(factor * t for t in truth.rebound_valve.stack)
+    return with_values(truth, values)
+
+
+@pytest.fixture(scope="module")
+def exact_fit():
+    truth = _truth()
+    loops = _loops(truth)
+    problem = FitProblem(loops, initial=_start(truth), free=FREE, settings=SolverSettings(rtol=1e-9, atol=1e-11))
+    return truth, loops, fit(problem)
+
+
+def test_noise_free_data_recovers_the_truth_from_a_start_30_percent_off(exact_fit):
+    truth, _, result = exact_fit
+    assert result.converged, result.message
+    for name, value in _true_values(truth).items():
+        assert _true_values(result.parameters)[name] == pytest.approx(value, rel=1e-4), name
+    assert max(t.nrmse for t in result.tests) < 1e-5
+    assert not result.warnings
+
+
+def test_saved_model_reproduces_its_fit(exact_fit, tmp_path):
+    _, loops, result = exact_fit
+    path = IdentifiedModel.from_fit(result).save(tmp_path / "model.json")
+    model = load_model(path)
+    assert model.parameters == result.parameters
+    for force, test in zip(loop_forces(model.parameters, loops, model.settings), result.tests):
+        np.testing.assert_allclose(force, test.model_force, rtol=1e-9, atol=1e-9)
+    document = json.loads(path.read_text())
+    assert document["schema_version"] == 1
+    assert document["parameters"]["gas.charge_pressure"]["unit"] == "Pa"
+    assert "stderr" in document["parameters"]["gas.charge_pressure"]
+
+
+def test_with_one_percent_noise_the_truth_lies_within_three_standard_errors():
+    truth = _truth()
+    loops = _loops(truth, noise=0.01, seed=7)
+    result = fit(FitProblem(loops, initial=_start(truth), free=FREE))
+    assert result.converged, result.message
+    fitted = _true_values(result.parameters)
+    for name, value in _true_values(truth).items():
+        stderr = _relative_stderr(result, name) * abs(fitted[name])
+        assert abs(fitted[name] - value) < 3 * stderr, (name, fitted[name], value, stderr)
+        assert stderr < 0.1 * abs(value), name  # identifiable: well below 10 %
+    noise_nrmse = np.mean([0.01 for _ in loops])
+    assert np.mean([t.nrmse for t in result.tests]) == pytest.approx(noise_nrmse, rel=0.15)
+
+
+def test_discharge_coefficient_with_the_bleed_areas_is_flagged_as_not_identifiable():
+    """At low speed the discs stay shut: flow depends on cd x bleed area only, so the pair is degenerate."""
+    truth = _truth()
+    loops = _loops(truth, tests=((0.005, 1.0), (0.005, 2.0)))
+    result = fit(FitProblem(loops, initial=truth, free=("cd", "rebound_valve.bleed_area",
+                                                          "compression_valve.bleed_area")))
+    assert any("cd and rebound_valve.bleed_area are correlated" in w for w in result.warnings), result.warnings
+
+
+def test_the_ipopt_gauss_newton_path_reaches_the_same_optimum(exact_fit):
+    truth, loops, _ = exact_fit
+    result = fit(FitProblem(loops[:1], initial=_start(truth, 1.1, FREE[:2]), free=FREE[:2]), method="ipopt")
+    assert result.converged, result.message
+    for name in FREE[:2]:
+        assert result.estimates[name].value == pytest.approx(_true_values(truth)[name], rel=1e-3)
+
+
+def test_an_integrator_failure_is_a_penalty_not_a_crash(monkeypatch):
+    truth = _truth()
+    loops = _loops(truth, tests=((0.05, 2.0),))
+    problem = FitProblem(loops, initial=_start(truth, 1.05, ("rebound_valve.bleed_area",)),
+                         free=("rebound_valve.bleed_area",))
+    original = problem.model_forces
+    calls = []
+
+    def sometimes_failing(theta):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("CVODES: too much work")
+        return original(theta)
+
+    monkeypatch.setattr(problem, "model_forces", sometimes_failing)
+    result = fit(problem)
+    assert result.failed_evaluations == 1
+    assert any("failed at 1 trial point" in w for w in result.warnings)
+    assert result.estimates["rebound_valve.bleed_area"].value == pytest.approx(3e-7, rel=1e-3)
+
+
+def test_per_test_gas_charge_is_fitted_for_each_test():
+    truth = _truth()
+    warm = with_values(truth, {"gas.charge_pressure": 0.55e6})
+    loops = _loops(truth, tests=((0.05, 2.0),)) + _loops(warm, tests=((0.05, 3.0),))
+    free = ("gas.charge_pressure", "rebound_valve.bleed_area")
+    problem = FitProblem(loops, initial=_start(truth, 1.1, free), free=free, per_test=("gas.charge_pressure",))
+    result = fit(problem)
+    names = list(result.estimates)
+    assert names[:2] == [f"gas.charge_pressure@{loops[0].name}", f"gas.charge_pressure@{loops[1].name}"]
+    assert result.estimates[names[0]].value == pytest.approx(0.45e6, rel=1e-3)
+    assert result.estimates[names[1]].value == pytest.approx(0.55e6, rel=1e-3)
+
+
+def test_bad_free_parameters_are_named():
+    loops = _loops(_truth(), tests=((0.05, 2.0),))
+    with pytest.raises(ParameterError, match="unknown free parameter 'rebound_valve.shim'"):
+        FitProblem(loops, free=("rebound_valve.shim",))
+    with pytest.raises(ParameterError, match="check_valve.bleed_area = 0"):
+        FitProblem(loops, free=("check_valve.bleed_area",))
