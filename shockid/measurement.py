@@ -150,7 +150,11 @@ class Measurement:
         return []
 
     def summary(self) -> dict:
-        """The ``shockid inspect --json`` record of this test (SI, compression-positive)."""
+        """The ``shockid inspect --json`` record of this test (SI, compression-positive).
+
+        ``cycles`` counts the kept cycles (``cycles_found`` all complete ones); forces, peak
+        velocity and energy are over the kept cycles; ``peaks`` lists every :class:`PeakPoint`.
+        """
         k = self.kept
         return {
             "file": self.source,

@@ -176,8 +176,8 @@ def resolve_columns(labels: list[str] | None, units_row: list[str] | None, n_fie
                     mapping: dict[str, tuple[str, str | None]]) -> dict[str, Column]:
     """The columns to read: the explicit ``mapping`` first, then detection from the header labels.
 
-    Without a header and without a mapping, the layout is positional: time, displacement, force
-    (3 columns) or time, displacement, velocity, force (4 or more), SI units assumed.
+    Without a header, roles the mapping leaves out take the positional layout: time, displacement,
+    force (3 columns) or time, displacement, velocity, force (4 or more), SI units assumed.
     """
     columns: dict[str, Column] = {}
     parsed = parse_header(labels, units_row) if labels is not None else None
@@ -187,10 +187,9 @@ def resolve_columns(labels: list[str] | None, units_row: list[str] | None, n_fie
         columns[role] = Column(role, index, label, unit if unit or parsed is None else parsed[index][1])
     used = {c.index for c in columns.values()}
     if labels is None:
-        if not mapping:
-            roles = ("time", "displacement", "force") if n_fields == 3 else ("time", "displacement",
-                                                                              "velocity", "force")
-            for index, role in enumerate(roles[:n_fields]):
+        roles = ("time", "displacement", "force") if n_fields == 3 else ("time", "displacement", "velocity", "force")
+        for index, role in enumerate(roles[:n_fields]):
+            if role not in columns and index not in used:
                 columns[role] = Column(role, index, "", None)
         return columns
     for index, (name, unit) in enumerate(parsed):  # by name: 'Force [N]', 'Load (lbf)'

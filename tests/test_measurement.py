@@ -136,6 +136,13 @@ def test_real_mr_damper_frequency_and_amplitude_within_one_percent(name, nominal
     assert not any("anti-correlated" in w for w in m.warnings)
 
 
+def test_headerless_files_need_only_the_units_that_are_not_si():
+    m = read_rig_file(UTFSM / "5mm3Hz0A.txt", columns="displacement=1:mm,velocity=2:mm/s")
+    full = read_rig_file(UTFSM / "5mm3Hz0A.txt", columns=UTFSM_COLUMNS)
+    np.testing.assert_array_equal(m.force, full.force)
+    assert any("no unit for force = column 3" in w for w in m.warnings)
+
+
 def test_reference_files_regenerate_byte_identical(tmp_path):
     spec = importlib.util.spec_from_file_location("make_ref", ROOT / "scripts" / "make_reference_measurements.py")
     script = importlib.util.module_from_spec(spec)
