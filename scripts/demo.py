@@ -1,40 +1,73 @@
-"""Main job on shipped data: simulate the bundled damper on the seed's rig programme.
+"""Main job on the shipped data: identify the reference damper from its rig files (``make demo``).
 
-Writes results/default_damper/: sine loops at 50 mm, 1-6 Hz, a dyno velocity sweep, plots and a
-summary. Takes a few seconds.
+Fits ``measurements/reference_damper/`` (six 50 mm sine tests, 1-6 Hz, and a seven-point dyno
+velocity sweep) with shockid's default free parameters plus the load-cell offset, writes the
+identified model, the report and its plots to ``results/reference_damper/``, and prints the fitted
+values beside the documented truth. Takes about 20-30 s on two cores.
 """
 
 from __future__ import annotations
 
-import json
+import sys
 import time
 from pathlib import Path
 
+from shockid.damper_params import DamperParameters
+from shockid.fit import FitProblem, fit
+from shockid.fit_data import loops_from_measurements
+from shockid.fit_parameters import DEFAULT_FREE, FORCE_OFFSET
 from shockid.io_utils import atomic_write_text
-from shockid.plotting import plot_rig_tests, plot_velocity_sweep
-from shockid.simulate import DamperRig
+from shockid.model_file import IdentifiedModel
+from shockid.params import flatten, load
+from shockid.report import write_report
+from shockid.rig_csv import read_rig_series
 
-OUT = Path(__file__).resolve().parent.parent / "results" / "default_damper"
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "measurements" / "reference_damper"
+OUT = ROOT / "results" / "reference_damper"
+TRUE_LOAD_CELL_OFFSET = 8.0  # N, documented in measurements/reference_damper/README.md
 
 
-def main() -> None:
+def true_value(truth: DamperParameters, name: str) -> float:
+    """The documented true value of a free parameter (stacks as a factor on the bundled stack)."""
+    if name == FORCE_OFFSET:
+        return TRUE_LOAD_CELL_OFFSET
+    flat, default = flatten(truth), flatten(DamperParameters())
+    if name in flat:
+        return flat[name]
+    return flat[f"{name}[0]"] / default[f"{name}[0]"]
+
+
+def comparison_table(result, truth: DamperParameters) -> str:
+    lines = ["| parameter | fitted | stderr | truth | (fitted - truth) / stderr |", "|---|---|---|---|---|"]
+    for name, e in result.estimates.items():
+        true = true_value(truth, name)
+        lines.append(f"| {name} | {e.value:.6g} | {e.stderr:.3g} | {true:.6g} | {(e.value - true) / e.stderr:+.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
     start = time.perf_counter()
-    rig = DamperRig()
-    loops = {f: rig.sine(0.05, f) for f in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)}
-    plot_rig_tests([(f"{f:g} Hz", r.displacement, r.velocity, r.force) for f, r in loops.items()],
-                   OUT / "sine_50mm_1-6Hz.png", title="bundled damper, 50 mm sine tests")
-    sweep = rig.velocity_sweep([0.05, 0.1, 0.26, 0.52, 0.75, 1.0, 1.5], stroke=0.05)
-    sweep.to_csv(OUT / "velocity_sweep.csv")
-    plot_velocity_sweep(sweep.velocity, sweep.compression_force, sweep.rebound_force,
-                        OUT / "velocity_sweep.png", title="bundled damper, 50 mm stroke")
-    summary = {"sine_50mm": {f"{f:g}Hz": r.summary() for f, r in loops.items()},
-               "velocity_sweep": sweep.summary()}
-    atomic_write_text(OUT / "summary.json", json.dumps(summary, indent=2) + "\n")
-    for f, r in loops.items():
-        print(f"{f:g} Hz: compression {r.peak_compression_force:6.0f} N, rebound {r.peak_rebound_force:6.0f} N,"
-              f" {r.energy_per_cycle:6.1f} J/cycle")
-    print(f"wrote {OUT} in {time.perf_counter() - start:.1f} s")
+    measurements = read_rig_series(DATA)
+    loops = loops_from_measurements(measurements)
+    problem = FitProblem(loops, free=(*DEFAULT_FREE, FORCE_OFFSET))
+    print(f"fitting {len(problem.free)} parameters to {len(loops)} rig tests in {DATA.relative_to(ROOT)} ...")
+    result = fit(problem)
+    IdentifiedModel.from_fit(result).save(OUT / "model.json")
+    write_report(result, OUT, title="Reference damper: identified from measurements/reference_damper")
+    truth = load(DamperParameters, DATA / "truth.toml")
+    table = comparison_table(result, truth)
+    atomic_write_text(OUT / "truth_comparison.md",
+                      "# Fitted vs true parameters (synthetic reference data)\n\n"
+                      "Stack values are factors on the bundled damper's stack.\n\n" + table)
+    print(table)
+    worst = max(t.nrmse for t in result.tests)
+    print(f"{result.status}: {result.iterations} iterations, fit {result.wall_time_s:.1f} s; "
+          f"worst NRMSE {100 * worst:.2f} % over {len(loops)} tests")
+    print(f"wrote {OUT.relative_to(ROOT)}/ (model.json, report.md, report.html, plots) "
+          f"in {time.perf_counter() - start:.0f} s")
+    return 0 if result.converged else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
