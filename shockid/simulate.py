@@ -85,39 +85,60 @@ class SymbolicRig:
         tau = ca.SX.sym("tau")
         amplitude, frequency = ca.SX.sym("amplitude"), ca.SX.sym("frequency")
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
-        ode = ca.substitute(self.zdot, self.v, velocity) / frequency
-        power = ca.substitute(self.power, self.v, velocity) / frequency
+        rates = ca.vertcat(ca.substitute(self.zdot, self.v, velocity),
+                           ca.substitute(self.power, self.v, velocity) / WORK_SCALE) / frequency
         grid = np.linspace(0.0, cycles, cycles * points_per_cycle + 1)
-        return self._integrator("sine", settings, ca.vertcat(self.p, amplitude, frequency), {"t": tau},
-                                ode, power, 0.0, grid)
+        parameters = ca.vertcat(self.p, amplitude, frequency)
+        integrator, constants_of = self._states_integrator("sine", settings, rates, parameters, ca.SX(0, 1),
+                                                           grid, tau)
+        x0, p = ca.MX.sym("x0", self.z.shape[0]), ca.MX.sym("p", parameters.shape[0])
+        states = integrator(x0=ca.vertcat(x0, 0), p=ca.vertcat(p, constants_of(p)))["xf"]
+        return self._integrator_layout("sine", [x0, p], ["x0", "p"], states)
 
     def series_integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
-        """Integrator on a sample grid with the velocity piecewise constant (control ``u``)."""
-        return self._integrator("series", settings, self.p, {"u": self.v}, self.zdot, self.power,
-                                grid[0], list(grid))
+        """Integrator on a sample grid with the velocity piecewise constant: column ``k`` of the control
+        ``u`` is the velocity on ``(t[k-1], t[k]]`` (column 0 is not used).
 
-    def _integrator(self, name, settings, parameters, inputs, ode, power, t0, grid) -> ca.Function:
-        """``name(x0, p[, u]) -> (xf, qf)``: states and the work integral ``qf`` on the grid.
-
-        Three things make it cheaper than a plain integrator of the same equations (same results):
-        repeated subexpressions are merged; subexpressions of the parameters alone (plate
-        coefficients, rigidities, areas) are computed once per call instead of at every step, and
-        passed to the integrator as extra parameters; the work rides along as a fifth state (of
-        scale :data:`WORK_SCALE`) instead of a CVODES quadrature, one model call per step fewer.
-        The returned function has the layout of a CasADi integrator with a quadrature.
+        Each sample interval is integrated from a fresh start (a one-interval integrator in normalised
+        time, folded over the grid), so the solver never steps across a velocity jump with its history:
+        tight tolerances work, and the displacement is reproduced at the samples to rounding.
         """
-        work = ca.SX.sym("work")
-        rates = ca.cse(ca.vertcat(ode, power / WORK_SCALE))
-        rates, constants, definitions = ca.extract_parametric(rates, parameters)
+        duration = ca.SX.sym("duration")
+        rates = ca.vertcat(self.zdot, self.power / WORK_SCALE) * duration
+        interval, constants_of = self._states_integrator("series", settings, rates, self.p,
+                                                         ca.vertcat(duration, self.v), [1.0])
+        start, inputs = ca.MX.sym("start", interval.size1_in(0)), ca.MX.sym("inputs", interval.size1_in(2))
+        step = ca.Function("series_interval", [start, inputs], [interval(x0=start, p=inputs)["xf"]])
+        count = len(grid) - 1
+        x0, p, u = ca.MX.sym("x0", self.z.shape[0]), ca.MX.sym("p", self.p.shape[0]), ca.MX.sym("u", 1, len(grid))
+        fixed = ca.repmat(ca.vertcat(p, constants_of(p)), 1, count)
+        varying = ca.vertcat(ca.DM(np.diff(grid)).T, u[:, 1:])
+        initial = ca.vertcat(x0, 0)
+        states = ca.horzcat(initial, step.mapaccum("series", count)(initial, ca.vertcat(fixed, varying)))
+        return self._integrator_layout("series", [x0, p, u], ["x0", "p", "u"], states)
+
+    def _states_integrator(self, name, settings, rates, parameters, varying, grid, time=None):
+        """CasADi integrator of ``[z; work]`` from 0 over ``grid``, and the function of its constants.
+
+        Its parameter vector is ``[parameters; constants(parameters); varying]``. Repeated
+        subexpressions of ``rates`` are merged, and subexpressions of ``parameters`` alone (plate
+        coefficients, rigidities, areas) become the ``constants``, computed once per call instead
+        of at every step. The work rides along as a fifth state (of scale :data:`WORK_SCALE`) rather
+        than a quadrature: one model call per step fewer.
+        """
+        rates, constants, definitions = ca.extract_parametric(ca.cse(rates), parameters)
         constants_of = ca.Function(f"{name}_constants", [parameters], [ca.vertcat(ca.SX(0, 1), *definitions)])
-        dae = {"x": ca.vertcat(self.z, work), "p": ca.vertcat(parameters, *constants), "ode": rates, **inputs}
-        integrator = ca.integrator(f"{name}_states", settings.method, dae, t0, grid, settings.casadi_options())
+        dae = {"x": ca.vertcat(self.z, ca.SX.sym("work")), "p": ca.vertcat(parameters, *constants, varying),
+               "ode": rates}
+        if time is not None:
+            dae["t"] = time
+        integrator = ca.integrator(f"{name}_states", settings.method, dae, 0.0, grid, settings.casadi_options())
+        return integrator, constants_of
+
+    def _integrator_layout(self, name, inputs, input_names, states) -> ca.Function:
+        """``name(x0, p[, u]) -> (xf, qf)``: the layout of a CasADi integrator with the work as quadrature."""
         n = self.z.shape[0]
-        x0, p = ca.MX.sym("x0", n), ca.MX.sym("p", parameters.shape[0])
-        controls = {key: ca.MX.sym(key, integrator.sparsity_in(key)) for key in inputs if key == "u"}
-        sol = integrator(x0=ca.vertcat(x0, 0), p=ca.vertcat(p, constants_of(p)), **controls)
-        return ca.Function(name, [x0, p, *controls.values()], [sol["xf"][:n, :], sol["xf"][n, :] * WORK_SCALE],
-                           ["x0", "p", *controls], ["xf", "qf"])
+        return ca.Function(name, inputs, [states[:n, :], states[n, :] * WORK_SCALE], input_names, ["xf", "qf"])
 
 
 @lru_cache(maxsize=8)

@@ -91,8 +91,7 @@ def test_force_settles_to_polytropic_gas_spring_after_a_move(hold):
     d = default_damper()
     time = np.concatenate([np.linspace(0.0, 0.1, 51), np.linspace(0.12, 2.0, 48)])
     x = hold * np.clip(time / 0.1, 0.0, 1.0)
-    # CVODES at rtol 1e-9 fails at the velocity jump of the replay (h -> 1e-12); 1e-8 is fine
-    result = DamperRig(d, SolverSettings(rtol=1e-8, atol=1e-10)).displacement_series(time, x)
+    result = DamperRig(d, TIGHT).displacement_series(time, x)
     v0, p0 = d.geometry.gas_volume, d.gas.charge_pressure + P_ATM
     gas = p0 * (v0 / (v0 - A_ROD * hold)) ** d.gas.polytropic_exponent
     expected = (gas - P_ATM) * A_ROD
@@ -100,6 +99,24 @@ def test_force_settles_to_polytropic_gas_spring_after_a_move(hold):
     assert result.force[-1] == pytest.approx(expected, rel=2e-4)
     assert abs(result.force[-1] - 0.5e6 * A_ROD) > 10.0  # the gas spring is really loaded (~ +-20 N)
     assert result.outputs["p2"][-1] == pytest.approx(result.outputs["p3"][-1], rel=1e-6)
+
+
+def test_replayed_sine_converges_to_the_sine_test():
+    """A displacement series (velocity piecewise constant between samples) of a sampled sine tends to
+    the sine test (exact velocity) as the sampling gets finer: second order in the sample spacing."""
+    rig = DamperRig(default_damper(), TIGHT)
+    sine = rig.sine(0.025, 2.0, cycles=1, points_per_cycle=200)
+    errors = []
+    for per_cycle in (800, 1600):
+        time = np.linspace(0.0, 1.0, 2 * per_cycle + 1)  # two cycles of 0.5 s
+        displacement = 0.025 * np.sin(2 * np.pi * 2.0 * time)
+        replay = rig.displacement_series(time, displacement)
+        assert np.max(np.abs(replay.displacement - displacement)) < 1e-12  # m: the samples are met
+        second_cycle = slice(per_cycle, None, per_cycle // 200)  # the sine test's sample times
+        errors.append(np.max(np.abs(replay.force[second_cycle] - sine.force)) / sine.peak_rebound_force)
+        energy = replay.work[-1] - replay.work[per_cycle]
+    assert errors[1] < errors[0] / 3 and errors[1] < 1e-3
+    assert energy == pytest.approx(sine.energy_per_cycle, rel=1e-5)
 
 
 def symmetric_damper(bulk_modulus: float):
