@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from shockid.damper_params import DamperParameters
-from shockid.fit import FitProblem, fit
+from shockid.fit_problem import FitProblem, fit
 from shockid.fit_data import loops_from_measurements
 from shockid.fit_parameters import DEFAULT_FREE, FORCE_OFFSET
 from shockid.io_utils import atomic_write_text

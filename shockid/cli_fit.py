@@ -57,7 +57,7 @@ def _progress(evaluation: int, cost: float) -> None:
 
 def run_fit(args: argparse.Namespace) -> int:
     from .cli import load_damper_parameters, print_json
-    from .fit import FitProblem, fit
+    from .fit_problem import FitProblem, fit
     from .fit_parameters import DEFAULT_FREE, FORCE_OFFSET
     from .model_file import IdentifiedModel
     from .params import parse_assignments
@@ -100,7 +100,7 @@ def _print_fit(result, out: Path) -> None:
 
 def run_validate(args: argparse.Namespace) -> int:
     from .cli import print_json
-    from .fit import loop_forces
+    from .fit_problem import loop_forces
     from .fit_result import test_errors
     from .model_file import load_model
     from .params import parse_assignments, with_values

@@ -141,7 +141,7 @@ class FitResult:
             warnings.append(f"the integrator failed at {objective.failures} trial point(s) (penalised)")
         if not converged:
             warnings.append(f"the fit did not converge: {message}")
-        from .fit import loop_forces
+        from .fit_problem import loop_forces
 
         identified = problem.parameters_at(theta)
         per_test = [problem.parameters_at(theta, i) for i in range(len(problem.loops))]

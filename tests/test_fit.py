@@ -9,7 +9,7 @@ import pytest
 
 from shockid.damper_params import default_damper
 from shockid.errors import ParameterError
-from shockid.fit import FitProblem, fit, loop_forces
+from shockid.fit_problem import FitProblem, fit, loop_forces
 from shockid.fit_data import prepare_sine_loop
 from shockid.model_file import IdentifiedModel, load_model
 from shockid.params import with_values

@@ -281,7 +281,7 @@ def _strictly_inside(theta, lower, upper, margin: float = 1e-3):
 
 def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = None, multistart: int = 0,
         seed: int = 0, max_iterations: int = 100, progress=None):
-    """Solve ``problem``; ``multistart`` extra starts drawn (seeded) within +-30 % of the start;
+    """Fit ``problem`` by least squares (see the module docstring); ``multistart`` extra starts drawn (seeded) within +-30 % of the start;
     ``progress(evaluation, cost)`` is called after each model evaluation."""
     from .fit_result import FitResult
 
