@@ -283,3 +283,12 @@ def test_closed_valves_make_a_linear_damper_with_pi_c_omega_x2_energy():
     result = rig.sine(1e-3, 0.1, cycles=1)
     viscous = result.force - gas_force(result)
     assert np.max(np.abs(viscous - damping * result.velocity)) < 5e-3 * damping * 2 * math.pi * 0.1 * 1e-3
+
+
+def test_integrator_failure_raises_a_named_error():
+    from shockid.errors import IntegratorError
+
+    with pytest.raises(IntegratorError, match=r"CVODES failed on the sine 25 mm at 2 Hz: .*CV_TOO_MUCH_WORK"):
+        DamperRig(default_damper(), SolverSettings(max_steps=50)).sine(0.025, 2.0, cycles=1)
+    with pytest.raises(ValueError, match="rtol"):
+        SolverSettings(rtol=0.0)
