@@ -8,7 +8,10 @@ the same work states, the same tolerances and its own finite-difference Jacobian
 the same 1 kHz grid. shockid's time is the integration of a cached integrator (best of
 ``--repeats``); its one-off build is printed apart. Usage::
 
-    python scripts/bench_quarter_car.py [--json] [--repeats 5] [--road-length 500]
+    python scripts/bench_quarter_car.py [--json] [--repeats 5] [--road-length 500] [--components 100]
+
+The random road's cost in shockid grows with its number of sine lines (``--components``, the
+road's default 100): CasADi evaluates them one by one at every step, numpy vectorises them.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import time
 import numpy as np
 
 from shockid.quarter_car import WORK_SCALE, QuarterCar, quarter_car_equations, static_damper_force
-from shockid.road import Bump, iso8608
+from shockid.road import ISO8608_COMPONENTS, Bump, iso8608
 
 GOAL_SPEEDUP = 30.0  # issue 5: at least 30 times faster than scipy solve_ivp
 
@@ -78,11 +81,13 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--repeats", type=int, default=5, help="shockid runs per case (best is kept)")
     parser.add_argument("--road-length", type=float, default=500.0, help="ISO 8608 road length [m]")
+    parser.add_argument("--components", type=int, default=ISO8608_COMPONENTS, help="sine lines of the ISO 8608 road")
     args = parser.parse_args(argv)
     speed = 20.0
     rows = [
         case("bump 5 cm x 0.2 m at 2.5 m/s, 3 s", Bump(0.05, 0.2, 2.5), 3.0, args.repeats),
-        case(f"ISO 8608 class C, {args.road_length:g} m at {speed:g} m/s", iso8608("C", speed, args.road_length, seed=1),
+        case(f"ISO 8608 class C, {args.road_length:g} m at {speed:g} m/s, {args.components} lines",
+             iso8608("C", speed, args.road_length, seed=1, components=args.components),
              args.road_length / speed, max(1, args.repeats // 2)),
     ]
     if args.json:

@@ -29,7 +29,8 @@ ISO8608_GD0 = {  # m^3, displacement PSD Gd(n0) of the class (geometric mean of 
     "E": 4096e-6, "F": 16384e-6, "G": 65536e-6, "H": 262144e-6,
 }
 ISO8608_BAND = (0.011, 2.83)  # cycle/m, spatial frequency range of the standard
-MAX_COMPONENTS = 5000  # lines of a random road (cost grows with them)
+ISO8608_COMPONENTS = 100  # default lines of a random road: 5.7 % apart, ~10 per suspension mode
+MAX_COMPONENTS = 5000  # lines of a random road (the cost of every model evaluation grows with them)
 
 
 def _is_symbolic(x) -> bool:
@@ -181,14 +182,15 @@ def iso8608_psd(n, road_class: str):
     return ISO8608_GD0[road_class] * (np.asarray(n, dtype=float) / ISO8608_N0) ** -2
 
 
-def iso8608(road_class: str, speed: float, length: float, seed: int, components: int = 300,
+def iso8608(road_class: str, speed: float, length: float, seed: int, components: int = ISO8608_COMPONENTS,
             fade: float = 1.0, band: tuple[float, float] = ISO8608_BAND) -> SumOfSines:
     """ISO 8608 random road of class A-H: ``length`` [m] at ``speed`` [m/s], phases drawn with ``seed``.
 
     Sum of ``components`` sines: the band (cycle/m) is cut into geometrically equal sub-bands, each
     represented by a line at its geometric centre carrying the sub-band's exact PSD power
     ``Gd(n0) n0^2 (1/n_lo - 1/n_hi)``, with a uniform random phase. Geometric lines do not make the
-    profile repeat; their relative spacing (2 % for 300 lines) is far finer than a suspension mode.
+    profile repeat; their relative spacing (5.7 % for the default 100 lines, 1.9 % for 300) is far
+    finer than the half-power bandwidth of a suspension mode (about 2 zeta, 50-60 %).
     """
     road_class = str(road_class).upper()
     if road_class not in ISO8608_GD0:

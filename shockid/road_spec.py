@@ -5,7 +5,7 @@ SPEC is ``KIND:key=value,...`` with values in SI or with units (``50mm``, ``20 m
 - ``step:height=H[,ramp=5ms][,start=0]``
 - ``bump:height=A,length=L,speed=V[,start=0]``
 - ``sine:amplitude=A,frequency=F[,duration=5][,fade=0.5]``
-- ``iso8608:class=C,speed=V,length=L,seed=N[,components=300][,fade=1]``
+- ``iso8608:class=C,speed=V,length=L,seed=N[,components=100][,fade=1]``
 - ``file:PATH[,speed=V]``: a CSV with a ``time`` or ``distance`` column and a ``height`` column
   (units in the header, ``height [mm]``; SI without); distance needs ``speed``.
 """
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .road import Bump, Road, SampledProfile, Step, iso8608, sine
+from .road import ISO8608_COMPONENTS, Bump, Road, SampledProfile, Step, iso8608, sine
 from .units import parse_quantity, unit_factor
 
 # kind -> {key: dimension}, required keys
@@ -84,7 +84,7 @@ def parse_road(spec: str) -> Road:
         return Bump(v["height"], v["length"], v["speed"], v.get("start", 0.0))
     if kind == "sine":
         return sine(v["amplitude"], v["frequency"], v.get("duration", 5.0), v.get("fade", 0.5))
-    return iso8608(v["class"], v["speed"], v["length"], v["seed"], v.get("components", 300), v.get("fade", 1.0))
+    return iso8608(v["class"], v["speed"], v["length"], v["seed"], v.get("components", ISO8608_COMPONENTS), v.get("fade", 1.0))
 
 
 def _column(header: list[str], word: str):
