@@ -1,0 +1,150 @@
+"""Benchmark: fit 4 sine tests with 5 free parameters from a 30 % perturbed start.
+
+Compares, in one run and on the same seeded synthetic data (0.5 % force noise), shockid's
+trust-region least squares (exact forward sensitivities, the default), shockid's IPOPT with the
+Gauss-Newton Hessian, and the baseline a user might write: scipy ``least_squares`` with a
+finite-difference Jacobian over ``solve_ivp`` (BDF) with a numpy right-hand side of the same
+equations. Prints wall time, iterations and the ratios. Usage::
+
+    python scripts/bench_fit.py [--json] [--skip-baseline]
+
+The baseline takes a few minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+
+from shockid.damper import STATE_SCALES, TwinTubeDamper
+from shockid.damper_params import default_damper
+from shockid.fit_data import prepare_sine_loop
+from shockid.fit_problem import FitProblem, fit
+from shockid.params import flatten, with_values
+from shockid.simulate import DamperRig, SolverSettings
+
+FREE = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area", "rebound_valve.stack",
+        "compression_valve.bleed_area")
+TESTS = ((0.05, 1.0), (0.05, 2.0), (0.05, 4.0), (0.05, 6.0))
+SAMPLES_PER_CYCLE = 128
+GOAL_SECONDS, GOAL_SPEEDUP = 5.0, 20.0
+
+
+def truth():
+    t = with_values(default_damper(), {"gas.charge_pressure": 0.45e6, "friction.coulomb_force": 40.0,
+                                       "rebound_valve.bleed_area": 3e-7, "compression_valve.bleed_area": 1.5e-7})
+    return with_values(t, {"rebound_valve.stack": tuple(1.1 * x for x in t.rebound_valve.stack)})
+
+
+def synthetic_loops(parameters, seed: int = 3):
+    rig = DamperRig(parameters, SolverSettings(rtol=1e-9, atol=1e-11))
+    rng = np.random.default_rng(seed)
+    loops = []
+    for amplitude, frequency in TESTS:
+        r = rig.sine(amplitude, frequency, cycles=2, points_per_cycle=SAMPLES_PER_CYCLE, discard_cycles=0)
+        force = r.force + 0.005 * np.max(np.abs(r.force)) * rng.standard_normal(r.force.size)
+        loops.append(prepare_sine_loop(r.time, r.displacement, force, name=f"{frequency:g}Hz"))
+    return loops
+
+
+def start_point(t):
+    values = {"gas.charge_pressure": 1.3 * t.gas.charge_pressure, "friction.coulomb_force": 1.3 * 40.0,
+              "rebound_valve.bleed_area": 1.3 * t.rebound_valve.bleed_area,
+              "rebound_valve.stack": tuple(1.3 * x for x in t.rebound_valve.stack),
+              "compression_valve.bleed_area": 1.3 * t.compression_valve.bleed_area}
+    return with_values(t, values)
+
+
+def shockid_case(loops, start, method: str) -> dict:
+    problem = FitProblem(loops, initial=start, free=FREE)
+    fit(FitProblem(loops[:1], initial=start, free=FREE), max_iterations=1)  # build the integrators
+    t0 = time.perf_counter()
+    result = fit(problem, method=method)
+    wall = time.perf_counter() - t0
+    return {"name": f"shockid {method}", "wall_time_s": wall, "iterations": result.iterations,
+            "evaluations": result.evaluations, "converged": result.converged,
+            "cost": float(sum(t.nrmse ** 2 for t in result.tests)),
+            "gas.charge_pressure": result.estimates["gas.charge_pressure"].value}
+
+
+def baseline_case(loops, start) -> dict:
+    """scipy least_squares (2-point finite differences) over solve_ivp BDF with a numpy RHS."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import least_squares
+
+    problem = FitProblem(loops, initial=start, free=FREE)  # only for the parameter mapping and weights
+    model = TwinTubeDamper(start)
+    scales = np.array(STATE_SCALES)
+    weights = problem.residual_weights()
+
+    def loop_force(values, loop):
+        omega = 2 * math.pi * loop.frequency * loop.amplitude
+
+        def rhs(tau, y):
+            rates, _ = model.equations(list(y * scales), omega * math.cos(2 * math.pi * tau), values)
+            return np.array(rates, dtype=float) / scales / loop.frequency
+
+        grid, inverse = loop.model_grid()
+        t_eval = 1.0 + np.array(grid)
+        y0 = np.array(model.initial_state(values), dtype=float) / scales
+        sol = solve_ivp(rhs, (0.0, t_eval[-1]), y0, method="BDF", t_eval=t_eval, rtol=1e-7, atol=1e-9)
+        if not sol.success:
+            return np.full(loop.samples, 1e6)
+        force = [model.equations(list(y * scales), omega * math.cos(2 * math.pi * tau), values)[1]["force"]
+                 for tau, y in zip(sol.t, sol.y.T)]
+        return np.asarray(force)[inverse]
+
+    def residual(theta):
+        values = np.array(list(flatten(problem.parameters_at(theta)).values()))
+        return np.concatenate([(loop_force(values, loop) - loop.force) * w for loop, w in zip(loops, weights)])
+
+    lower, upper = problem.theta_bounds()
+    t0 = time.perf_counter()
+    sol = least_squares(residual, np.zeros(len(FREE)), jac="2-point", bounds=(lower, upper), method="trf",
+                        x_scale=1.0, ftol=1e-10, xtol=1e-8, max_nfev=60)
+    wall = time.perf_counter() - t0
+    gas = problem.free_parameters[0].value(sol.x[0])
+    return {"name": "baseline scipy least_squares + solve_ivp BDF", "wall_time_s": wall,
+            "iterations": int(sol.nfev), "evaluations": int(sol.nfev * (1 + len(FREE))),
+            "converged": bool(sol.success), "cost": float(2 * sol.cost / len(loops)), "gas.charge_pressure": gas}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--skip-baseline", action="store_true", help="only the two shockid solvers")
+    args = parser.parse_args()
+    t = truth()
+    loops = synthetic_loops(t)
+    start = start_point(t)
+    cases = [shockid_case(loops, start, "trf"), shockid_case(loops, start, "ipopt")]
+    if not args.skip_baseline:
+        cases.append(baseline_case(loops, start))
+    reference = cases[0]["wall_time_s"]
+    for case in cases:
+        case["time_ratio_to_trf"] = case["wall_time_s"] / reference
+    summary = {"tests": len(loops), "free": list(FREE), "cases": cases,
+               "goal": {"seconds": GOAL_SECONDS, "speedup_vs_baseline": GOAL_SPEEDUP},
+               "goal_met_seconds": reference < GOAL_SECONDS}
+    if not args.skip_baseline:
+        summary["speedup_vs_baseline"] = cases[-1]["wall_time_s"] / reference
+        summary["goal_met_speedup"] = summary["speedup_vs_baseline"] >= GOAL_SPEEDUP
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return
+    print(f"{len(loops)} sine tests, {len(FREE)} free parameters, start 30 % off (truth gas charge 450 kPa)")
+    for case in cases:
+        print(f"  {case['name']:46s} {case['wall_time_s']:8.2f} s  {case['iterations']:4d} iterations  "
+              f"{case['evaluations']:5d} model runs  x{case['time_ratio_to_trf']:.1f}  "
+              f"gas {case['gas.charge_pressure'] / 1e3:.1f} kPa  {'converged' if case['converged'] else 'NOT converged'}")
+    if "speedup_vs_baseline" in summary:
+        print(f"shockid trf is {summary['speedup_vs_baseline']:.0f} x faster than the baseline "
+              f"(goal {GOAL_SPEEDUP:.0f} x, under {GOAL_SECONDS:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
