@@ -23,7 +23,7 @@ from .fit_data import SineLoop
 from .fit_parameters import DEFAULT_FREE, FORCE_OFFSET, FreeParameter, apply_free, resolve_free
 from .fit_sensitivity import loop_sensitivity
 from .params import flatten, with_values
-from .simulate import SolverSettings, _structure_template
+from .simulate import SolverSettings, _structure_template, call_quietly
 
 SOLVERS = ("trf", "ipopt")
 FAILURE_RESIDUAL = 10.0  # scaled residual per point when the integrator fails (10 x max force)
@@ -108,8 +108,8 @@ class FitProblem:
         for i, (grid, inverse) in enumerate(self._grids):
             loop = loop_sensitivity(self.names, self.template, self.damper_free, grid,
                                     self.discard_cycles, self.settings)
-            force, jac = loop.evaluate(theta[self._layout[i, :nd]], self.base,
-                                       self.loops[i].amplitude, self.loops[i].frequency)
+            force, jac = call_quietly(loop.evaluate, theta[self._layout[i, :nd]], self.base,
+                                      self.loops[i].amplitude, self.loops[i].frequency)
             force, jac = np.asarray(force).ravel()[inverse] + offsets[i], np.asarray(jac)[inverse]
             full = np.zeros((force.size, self.theta_size))
             np.add.at(full.T, self._layout[i, :nd], jac.T)

@@ -37,8 +37,11 @@ class LoopSensitivity:
         ode = ca.substitute(ca.substitute(rig.zdot, rig.v, velocity), rig.p, p) / frequency
         sens = ca.SX.sym("S", rig.z.shape[0], n)
         dsens = ca.mtimes(ca.jacobian(ode, rig.z), sens) + ca.jacobian(ode, theta)
-        dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(theta, base, amplitude, frequency),
-               "t": tau, "ode": ca.vertcat(ode, ca.vec(dsens))}
+        inputs = ca.vertcat(theta, base, amplitude, frequency)
+        # merge repeated subexpressions; compute the parameter-only ones once per call, not per step
+        rates, constants, definitions = ca.extract_parametric(ca.cse(ca.vertcat(ode, ca.vec(dsens))), inputs)
+        self.constants = ca.Function("loop_constants", [inputs], [ca.vertcat(ca.SX(0, 1), *definitions)])
+        dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(inputs, *constants), "t": tau, "ode": rates}
         grid = [0.0, *(discard_cycles + np.asarray(phases))]
         self.integrator = ca.integrator("loop_sens", settings.method, dae, 0.0, grid, settings.casadi_options())
 
@@ -55,7 +58,8 @@ class LoopSensitivity:
         n, points = self.n, self.phases.size
         theta, base = ca.MX.sym("theta", n), ca.MX.sym("base", self.initial.size1_in(1))
         amplitude, frequency = ca.MX.sym("amplitude"), ca.MX.sym("frequency")
-        sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(theta, base, amplitude, frequency))
+        inputs = ca.vertcat(theta, base, amplitude, frequency)
+        sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(inputs, self.constants(inputs)))
         states = sol["xf"][:, 1:]
         phase = ca.DM(self.phases).T
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * phase)

@@ -141,6 +141,16 @@ class SymbolicRig:
         return ca.Function(name, inputs, [states[:n, :], states[n, :] * WORK_SCALE], input_names, ["xf", "qf"])
 
 
+def call_quietly(function: ca.Function, *args, **kwargs):
+    """Call a CasADi function with its diagnostic printing (SUNDIALS warnings, input dumps on
+    failure) captured: failures reach the user once, as the exception's one-line message."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        return function(*args, **kwargs)
+
+
 @lru_cache(maxsize=8)
 def _rig(parameter_names: tuple[str, ...], template: DamperParameters) -> SymbolicRig:
     return SymbolicRig(parameter_names, template)
@@ -261,7 +271,7 @@ class DamperRig:
 
     def _call(self, integrator: ca.Function, what: str, **inputs) -> dict:
         try:
-            return integrator(**inputs)
+            return call_quietly(integrator, **inputs)
         except RuntimeError as err:
             reason = str(err).strip().splitlines()[-1]
             raise IntegratorError(f"{self.settings.method.upper()} failed on the {what}: {reason}") from None
