@@ -78,6 +78,7 @@ def _describe(metrics: dict) -> str:
         b = metrics["bump"]
         lines.append(f"  bump: unsprung peak ratio {b['unsprung_peak_ratio']:.3f}, phase {b['unsprung_phase_deg']:.1f} deg; "
                      f"sprung peak ratio {b['sprung_peak_ratio']:.3f}")
+    lines += [f"warning: {w}" for w in metrics["warnings"]]
     return "\n".join(lines)
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from .damper import STATE_NAMES, STATE_SCALES, TwinTubeDamper
 from .damper_params import DamperParameters, default_damper
-from .errors import ParameterError
+from .errors import InputError, ParameterError
 from .params import flatten
 
 
@@ -46,6 +46,25 @@ class NonlinearDamper:
     def describe(self) -> str:
         return "nonlinear twin-tube damper"
 
+    failure_hint = ("the twin-tube damper may have left its travel (no end stops are modelled) "
+                    "or a chamber may have cavitated")
+
+    def warnings(self, signals: dict) -> list[str]:
+        """Where a simulated history leaves the model's validity: travel (no end stops), cavitation."""
+        from .simulate import DamperRig
+
+        out = []
+        stroke = signals["suspension_travel"]
+        try:
+            DamperRig(self.parameters).check_stroke(float(np.min(stroke)), float(np.max(stroke)))
+        except InputError as err:
+            out.append(f"damper {err} (no end stops are modelled: the response is not physical)")
+        p_min = float(min(np.min(signals["p2"]), np.min(signals["p3"])))
+        if p_min < 0:
+            out.append(f"a chamber pressure fell to {p_min / 1e6:.2f} MPa absolute: the model cavitated; "
+                       "set oil.entrained_air > 0 for physical pressures")
+        return out
+
 
 def _if_positive(v, a, b):
     """``a`` where ``v > 0``, ``b`` elsewhere (numbers or CasADi symbols)."""
@@ -60,6 +79,7 @@ class LinearDamper:
     internal_names: tuple[str, ...] = ()
     internal_scales: tuple[float, ...] = ()
     names = ("compression_damping", "rebound_damping")
+    failure_hint = "check the vehicle and damper parameters"
 
     def __init__(self, compression: float, rebound: float | None = None):
         rebound = compression if rebound is None else rebound
@@ -78,6 +98,9 @@ class LinearDamper:
     def force_and_rates(self, stroke, velocity, internal, vector):
         force = velocity * _if_positive(velocity, vector[0], vector[1])
         return force, [], {"force": force}
+
+    def warnings(self, signals: dict) -> list[str]:
+        return []
 
     def describe(self) -> str:
         c, r = self.values

@@ -168,7 +168,7 @@ class QuarterCar:
         except RuntimeError as err:
             reason = str(err).strip().splitlines()[-1]
             raise IntegratorError(f"{self.settings.method.upper()} failed on the quarter car "
-                                  f"({road.kind} road): {reason}") from None
+                                  f"({road.kind} road): {reason}; {self.damper.failure_hint}") from None
         wall = _time.perf_counter() - t0
         states = np.asarray(sol["xf"])
         n = len(symbolic.scales)
@@ -181,7 +181,7 @@ class QuarterCar:
         work = {name: states[n + i] * WORK_SCALE for i, name in enumerate(WORK_NAMES)}
         return QuarterCarResult(time=time, signals=signals, work=work, road=road, vehicle=self.vehicle,
                                 damper=self.damper.describe(), integrator=self.settings.method,
-                                build_time_s=build, wall_time_s=wall)
+                                build_time_s=build, wall_time_s=wall, warnings=self.damper.warnings(signals))
 
 
 def linear_quarter_car(damping: float, rebound: float | None = None, vehicle: VehicleParameters | None = None,

@@ -35,7 +35,7 @@ class QuarterCarResult:
     integrator: str
     build_time_s: float = 0.0
     wall_time_s: float = 0.0
-    extra: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -78,12 +78,20 @@ class QuarterCarResult:
             out["bump"]["sprung_peak_ratio"] = out["sprung"]["peak_m"] / road.height
         if "p2" in s:
             out["min_absolute_pressure_Pa"] = float(min(np.min(s["p2"]), np.min(s["p3"])))
+        out["energy"] = self.energy_balance()
+        out["warnings"] = list(self.warnings)
         out["damper"] = self.damper
         out["road"] = road.kind
         out["integrator"] = self.integrator
         out["wall_time_s"] = self.wall_time_s
         out["build_time_s"] = self.build_time_s
         return out
+
+    def to_pandas(self):
+        """The time histories as a DataFrame indexed by time [s] (SI columns)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.signals, index=pd.Index(self.time, name="time"))
 
     def to_csv(self, path: Path) -> Path:
         """Write the time histories with units in the header (``name [unit]``)."""

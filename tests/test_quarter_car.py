@@ -146,3 +146,12 @@ def test_cli_quarter_car_reads_an_identified_model(tmp_path, capsys):
     bundled = json.loads(capsys.readouterr().out)
     assert with_friction["damper"] == bundled["damper"] == "nonlinear twin-tube damper"
     assert with_friction["sprung"]["peak_m"] != pytest.approx(bundled["sprung"]["peak_m"], rel=1e-6)
+
+
+def test_a_step_beyond_the_damper_travel_fails_with_a_hint():
+    from shockid.errors import IntegratorError
+
+    with pytest.raises(IntegratorError, match="left its travel"):
+        QuarterCar().simulate(Step(0.12), duration=0.5)
+    frame = linear_quarter_car(1000.0).simulate(Step(0.05), duration=0.5).to_pandas()
+    assert frame.index.name == "time" and "sprung_acceleration" in frame
