@@ -28,8 +28,7 @@ from .road import Road
 from .simulate import SolverSettings
 from .vehicle_params import VehicleParameters
 
-VEHICLE_STATES = ("unsprung_displacement", "unsprung_velocity", "sprung_displacement", "sprung_velocity")
-VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # m, m/s: the integrator sees O(1) numbers
+VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # x1, v1, x2, v2 in m, m/s: the integrator sees O(1) numbers
 WORK_NAMES = ("road_work", "damper_work", "tyre_damping_work")  # J
 WORK_SCALE = 100.0  # J: the work integrals are extra states of this scale (cheaper than quadratures)
 OUTPUT_NAMES = (
@@ -82,7 +81,6 @@ class SymbolicQuarterCar:
     def __init__(self, law, road: Road):
         self.scales = VEHICLE_SCALES + tuple(law.internal_scales)
         self.output_names = OUTPUT_NAMES + tuple(law.internal_names)
-        self.law, self.road = law, road
         self.z = ca.SX.sym("z", len(self.scales))
         self.t = ca.SX.sym("t")
         n_v, n_d, n_r = 5, len(law.values), road.values.size

@@ -207,7 +207,7 @@ def iso8608(road_class: str, speed: float, length: float, seed: int, components:
     rng = np.random.default_rng(seed)
     road = SumOfSines(np.sqrt(2 * power), 2 * math.pi * n * speed, rng.uniform(0, 2 * math.pi, n.size),
                       fade, length / speed)
-    road.kind, road.road_class, road.speed, road.length = "iso8608", road_class, float(speed), float(length)
+    road.kind = "iso8608"
     return road
 
 
@@ -226,7 +226,6 @@ class SampledProfile(Road):
             raise InputError("road profile: heights must be finite numbers")
         h = h - h[0]
         super().__init__(np.concatenate([t, h]), float(np.max(np.abs(h))) or 1.0, t[0], t[-1], t[0])
-        self.n = t.size
 
     def profile(self, t, vector):
         n = (vector.shape[0] if hasattr(vector, "shape") else len(vector)) // 2
