@@ -17,13 +17,16 @@ def _fmt(value: float) -> str:
 
 
 def plot_test(test, path: Path) -> Path:
-    """Measured vs fitted force-displacement and force-velocity of one test (phase-binned means)."""
+    """Measured samples vs the model's force-displacement and force-velocity loops of one test."""
     plt = _pyplot()
     order = np.argsort(test.phase)
+    angle = 2 * np.pi * test.phase[order]  # the model ran on the ideal sine fitted to the stroke
+    ideal_x = test.amplitude * np.sin(angle) * 1e3
+    ideal_v = 2 * np.pi * test.frequency * test.amplitude * np.cos(angle)
     fig, (ax_x, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, x in ((ax_x, test.displacement * 1e3), (ax_v, test.velocity)):
-        ax.plot(x, test.measured_force / 1e3, ".", ms=2, color="0.6", label="measured")
-        ax.plot(x[order], test.model_force[order] / 1e3, "-", lw=1.5, color="C3", label="fitted model")
+    for ax, measured, ideal in ((ax_x, test.displacement * 1e3, ideal_x), (ax_v, test.velocity, ideal_v)):
+        ax.plot(measured, test.measured_force / 1e3, ".", ms=2, color="0.6", label="measured")
+        ax.plot(ideal, test.model_force[order] / 1e3, "-", lw=1.5, color="C3", label="model")
         ax.set_ylabel("force [kN] (compression +)")
         ax.grid(True, alpha=0.3)
     ax_x.set_xlabel("displacement [mm]")
