@@ -16,6 +16,8 @@ def register(targets) -> None:
                         help="linear damper [N s/m] instead of the twin-tube model (compression, or both)")
     p.add_argument("--rebound-damping", metavar="C",
                    help="rebound coefficient of an asymmetric linear damper [N s/m] (with --linear-damping)")
+    p.add_argument("--tyre-lift-off", action="store_true",
+                   help="let the wheel leave the road (tyre load cut at zero); default: the linear tyre stays attached")
     p.add_argument("--vehicle", metavar="FILE.toml", default=None,
                    help="vehicle parameter file, or a bundled set: 'seed' (Table 1, default) or 'megane'")
     p.add_argument("--road", required=True, metavar="SPEC",
@@ -72,7 +74,8 @@ def _describe(metrics: dict) -> str:
         f"{metrics['weighted_acceleration_rms_m_s2']:.3g} m/s^2 ({metrics['comfort_band']})",
         f"  suspension travel max {metrics['suspension_travel_max_m'] * 1e3:.1f} mm, tyre load ratio RMS "
         f"{metrics['tyre_load_ratio_rms']:.3f}, min {metrics['tyre_load_ratio_min']:.3f}"
-        + (" (lift-off)" if metrics["tyre_lift_off"] else ""),
+        + (f" (lift-off, {metrics['tyre_off_road_time_s'] * 1e3:.0f} ms off the road)" if metrics["tyre_lift_off"] else "")
+        + f"; tyre {metrics['tyre_model']}",
     ]
     if "bump" in metrics:
         b = metrics["bump"]
@@ -95,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     road = parse_road(args.road)
     duration = parse_quantity(args.duration, "time", "--duration") if args.duration else None
     car = QuarterCar(load_vehicle(args.vehicle), _damper_law(args),
-                     SolverSettings(method=args.integrator, rtol=args.rtol, atol=1e-8))
+                     SolverSettings(method=args.integrator, rtol=args.rtol, atol=1e-8), tyre_lift_off=args.tyre_lift_off)
     result = car.simulate(road, duration=duration, sample_rate=args.sample_rate)
     metrics = result.metrics()
     if args.out:

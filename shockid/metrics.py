@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 SETTLING_BANDS = (0.02, 0.05)
+LIFT_OFF_LOAD_RATIO = 1e-3  # tyre load / static below which the wheel counts as off the road
 
 
 def rms(x: np.ndarray) -> float:
@@ -134,5 +135,7 @@ def ride_metrics(t, signals: dict, static_tyre_load: float, window) -> dict:
         "suspension_rebound_max_m": float(-np.min(travel)),
         "tyre_load_ratio_rms": rms(tyre),
         "tyre_load_ratio_min": float(1.0 + np.min(tyre)),
-        "tyre_lift_off": bool(np.min(tyre) < -1.0),
+        # lift-off: the attached linear tyre would have to pull (< 0), or the wheel left the road
+        "tyre_lift_off": bool(np.min(tyre) < LIFT_OFF_LOAD_RATIO - 1.0),
+        "tyre_off_road_time_s": float(np.count_nonzero(tyre < LIFT_OFF_LOAD_RATIO - 1.0) * np.mean(np.diff(t))),
     }

@@ -6,7 +6,9 @@ stroke ``x = x1 - x2`` (compression positive) and compression-positive damper fo
     Ms x2'' = -Ks (x2 - x1) + (F_d - F_d0)
     Mu x1'' =  Ks (x2 - x1) - (F_d - F_d0) + Kt (xo - x1) + Ct (xo' - x1')
 
-``F_d0`` is the damper's force at rest (the gas rod force of the twin-tube damper); the spring
+By default the tyre stays attached to the road (linear, it may pull); with ``tyre_lift_off`` the
+total tyre load ``(Ms + Mu) g + Kt (xo - x1) + Ct (xo' - x1')`` is cut smoothly at zero (the wheel
+leaves the road). ``F_d0`` is the damper's force at rest (the gas rod force of the twin-tube damper); the spring
 preload carries the weight less ``F_d0``, so the car is in equilibrium at rest on level road. The
 damper's internal states (chamber pressures, gas volume) are integrated together with the
 vehicle states in one stiff system (CVODES/IDAS). Vehicle, damper and road parameters are one
@@ -26,11 +28,13 @@ from .params import flatten
 from .quarter_car_result import QuarterCarResult
 from .road import Road
 from .simulate import SolverSettings
-from .vehicle_params import VehicleParameters
+from .physics.smooth import smooth_max0
+from .vehicle_params import GRAVITY, VehicleParameters
 
 VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # x1, v1, x2, v2 in m, m/s: the integrator sees O(1) numbers
 WORK_NAMES = ("road_work", "damper_work", "tyre_damping_work")  # J
 WORK_SCALE = 100.0  # J: the work integrals are extra states of this scale (cheaper than quadratures)
+LIFT_OFF_WIDTH = 10.0  # N: smoothing of the tyre load's cut at zero (lift-off)
 OUTPUT_NAMES = (
     "road_height", "road_velocity",
     "unsprung_displacement", "unsprung_velocity", "unsprung_acceleration",
@@ -45,12 +49,14 @@ def static_damper_force(law, damper_vector):
     return force
 
 
-def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_force):
+def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_force, lift_off: bool = False):
     """``(rates, outputs, powers)`` of the quarter car in SI, for numbers or CasADi symbols.
 
     ``state = [x1, v1, x2, v2, *damper internal states]``; road height ``xo`` [m] and velocity
     ``vo`` [m/s]; ``vehicle = [Ms, Mu, Ks, Kt, Ct]``; ``static_force`` = :func:`static_damper_force`;
-    ``powers`` = road power on the tyre, power absorbed by the damper, tyre damping power [W].
+    ``lift_off``: the tyre load cannot become negative; ``powers`` = road power on the tyre, power
+    absorbed by the damper, tyre damping power [W] (the tyre's power balance holds exactly only for
+    the attached tyre).
     """
     ms, mu, ks, kt, ct = (vehicle[i] for i in range(5))
     x1, v1, x2, v2 = state[:4]
@@ -60,6 +66,9 @@ def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_for
     damper_dynamic = force - static_force
     spring = ks * (x2 - x1)
     tyre = kt * (xo - x1) + ct * (vo - v1)
+    if lift_off:  # structural option (a Python bool), never a symbol
+        static_load = (ms + mu) * GRAVITY
+        tyre = smooth_max0(static_load + tyre, LIFT_OFF_WIDTH) - smooth_max0(static_load, LIFT_OFF_WIDTH)
     a2 = (-spring + damper_dynamic) / ms
     a1 = (spring - damper_dynamic + tyre) / mu
     outputs = {
@@ -78,7 +87,7 @@ def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_for
 class SymbolicQuarterCar:
     """Scaled CasADi rates, work rates and outputs for one damper and road structure."""
 
-    def __init__(self, law, road: Road):
+    def __init__(self, law, road: Road, lift_off: bool = False):
         self.scales = VEHICLE_SCALES + tuple(law.internal_scales)
         self.output_names = OUTPUT_NAMES + tuple(law.internal_names)
         self.z = ca.SX.sym("z", len(self.scales))
@@ -89,13 +98,13 @@ class SymbolicQuarterCar:
         state = [self.z[i] * s for i, s in enumerate(self.scales)]
         xo, vo = road.profile(self.t, road_p)
         rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper,
-                                                 static_damper_force(law, damper))
+                                                 static_damper_force(law, damper), lift_off)
         self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
         self.power = ca.vertcat(*powers)
         # outputs take the road as inputs (sampled in numpy): no road parameters in the map
         xo_in, vo_in, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
         _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:],
-                                              static_damper_force(law, pv[n_v:]))
+                                              static_damper_force(law, pv[n_v:]), lift_off)
         self.outputs = ca.Function("outputs", [self.z, xo_in, vo_in, pv],
                                    [ca.vertcat(*[outputs[k] for k in self.output_names])])
         internal0 = law.initial_internal(damper)
@@ -132,18 +141,20 @@ def time_grid(duration: float, sample_rate: float) -> tuple[float, ...]:
 
 
 class QuarterCar:
-    """A quarter car with a damper law (:class:`NonlinearDamper` or :class:`LinearDamper`)."""
+    """A quarter car with a damper law (:class:`NonlinearDamper` or :class:`LinearDamper`); with
+    ``tyre_lift_off`` the wheel may leave the road (default: the linear tyre stays attached)."""
 
     def __init__(self, vehicle: VehicleParameters | None = None, damper=None,
-                 settings: SolverSettings | None = None):
+                 settings: SolverSettings | None = None, tyre_lift_off: bool = False):
+        self.tyre_lift_off = bool(tyre_lift_off)
         self.vehicle = vehicle if vehicle is not None else VehicleParameters()
         self.damper = damper if damper is not None else NonlinearDamper()
         self.settings = settings if settings is not None else SolverSettings(rtol=1e-7, atol=1e-8)
         self.vehicle_values = np.array(list(flatten(self.vehicle).values()))
 
     def symbolic(self, road: Road) -> SymbolicQuarterCar:
-        key = (self.damper.structure, road.structure)
-        return _cached(_SYMBOLIC, key, lambda: SymbolicQuarterCar(self.damper, road))
+        key = (self.damper.structure, road.structure, self.tyre_lift_off)
+        return _cached(_SYMBOLIC, key, lambda: SymbolicQuarterCar(self.damper, road, self.tyre_lift_off))
 
     def parameter_vector(self, road: Road) -> np.ndarray:
         return np.concatenate([self.vehicle_values, self.damper.values, road.values])
@@ -156,7 +167,7 @@ class QuarterCar:
         grid = time_grid(duration, sample_rate)
         symbolic = self.symbolic(road)
         t0 = _time.perf_counter()
-        key = (self.damper.structure, road.structure, grid, self.settings)
+        key = (self.damper.structure, road.structure, self.tyre_lift_off, grid, self.settings)
         integrator = _cached(_INTEGRATORS, key, lambda: symbolic.integrator(grid, self.settings))
         build = _time.perf_counter() - t0
         p = self.parameter_vector(road)
@@ -179,7 +190,8 @@ class QuarterCar:
         work = {name: states[n + i] * WORK_SCALE for i, name in enumerate(WORK_NAMES)}
         return QuarterCarResult(time=time, signals=signals, work=work, road=road, vehicle=self.vehicle,
                                 damper=self.damper.describe(), integrator=self.settings.method,
-                                build_time_s=build, wall_time_s=wall, warnings=self.damper.warnings(signals))
+                                build_time_s=build, wall_time_s=wall, warnings=self.damper.warnings(signals),
+                                tyre_lift_off=self.tyre_lift_off)
 
 
 def linear_quarter_car(damping: float, rebound: float | None = None, vehicle: VehicleParameters | None = None,

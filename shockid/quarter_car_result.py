@@ -36,6 +36,7 @@ class QuarterCarResult:
     build_time_s: float = 0.0
     wall_time_s: float = 0.0
     warnings: list[str] = field(default_factory=list)
+    tyre_lift_off: bool = False  # the tyre could leave the road (unilateral contact)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.signals[name]
@@ -48,7 +49,8 @@ class QuarterCarResult:
                 + 0.5 * v.spring_stiffness * (x2 - x1) ** 2 + 0.5 * v.tyre_stiffness * (x1 - s["road_height"]) ** 2)
 
     def energy_balance(self) -> dict:
-        """Work of the road against stored + absorbed energy at the end of the record [J]."""
+        """Work of the road against stored + absorbed energy at the end of the record [J] (exact for
+        the attached tyre; with lift-off the tyre's strain energy and damping are not tracked)."""
         stored = float(self.stored_energy()[-1] - self.stored_energy()[0])
         damper, tyre = float(self.work["damper_work"][-1]), float(self.work["tyre_damping_work"][-1])
         road = float(self.work["road_work"][-1])
@@ -78,7 +80,8 @@ class QuarterCarResult:
             out["bump"]["sprung_peak_ratio"] = out["sprung"]["peak_m"] / road.height
         if "p2" in s:
             out["min_absolute_pressure_Pa"] = float(min(np.min(s["p2"]), np.min(s["p3"])))
-        out["energy"] = self.energy_balance()
+        out["energy"] = None if self.tyre_lift_off else self.energy_balance()
+        out["tyre_model"] = "lift-off allowed" if self.tyre_lift_off else "always attached (linear)"
         out["warnings"] = list(self.warnings)
         out["damper"] = self.damper
         out["road"] = road.kind

@@ -53,8 +53,9 @@ def test_linear_car_matches_the_state_space_solution(road):
         assert error < 1e-6, name
 
 
-def test_the_car_stays_at_rest_in_static_equilibrium_with_the_gas_force():
-    car = QuarterCar(damper=NonlinearDamper())
+@pytest.mark.parametrize("lift_off", [False, True], ids=["attached", "lift-off"])
+def test_the_car_stays_at_rest_in_static_equilibrium_with_the_gas_force(lift_off):
+    car = QuarterCar(damper=NonlinearDamper(), tyre_lift_off=lift_off)
     result = car.simulate(Step(0.0), duration=2.0)
     assert result["damper_force"][0] == pytest.approx(157.08, abs=0.01)  # gas rod force at rest
     for name in ("unsprung_displacement", "sprung_displacement", "sprung_acceleration", "suspension_travel"):
@@ -72,6 +73,15 @@ def test_energy_balance_over_a_bump_with_the_nonlinear_damper():
     assert balance["stored_J"] < 1e-3 * balance["road_work_J"]
     assert balance["damper_work_J"] > 0.9 * balance["road_work_J"]
     assert result.metrics()["min_absolute_pressure_Pa"] > 0
+
+
+def test_with_lift_off_the_tyre_never_pulls_on_the_road():
+    attached = linear_quarter_car(1270.0).simulate(Bump(0.05, 0.2, 2.5)).metrics()
+    free = QuarterCar(damper=LinearDamper(1270.0), tyre_lift_off=True).simulate(Bump(0.05, 0.2, 2.5)).metrics()
+    assert attached["tyre_load_ratio_min"] < -0.5 and attached["tyre_lift_off"]
+    assert -1e-3 < free["tyre_load_ratio_min"] < 1e-3 and free["tyre_lift_off"]
+    assert free["tyre_off_road_time_s"] > 0.02 and free["energy"] is None
+    assert free["sprung"]["peak_m"] > attached["sprung"]["peak_m"]  # nothing pulls the wheel back down
 
 
 def test_nonlinear_bump_response_is_plausible_and_asymmetric_linear_law_is_used():
