@@ -4,7 +4,8 @@ Writes ``results/paper/``: ``table.md`` / ``table.csv`` (every number the seed r
 shockid's), ``metrics.json``, figures like the seed's Figs 9-12 and ``README.md`` (discussion).
 Damper cases: (a) the linear damper matching the seed's 48 % sprung step overshoot, (b) the
 bundled nonlinear twin-tube damper, (c) an asymmetric linear damper fitted to both seed step
-overshoots (48 % sprung, 20 % unsprung), (d) the linear damper matching the seed's 2 cm bump peak.
+overshoots (48 % sprung, 20 % unsprung), (d) the linear damper matching the seed's 2 cm bump peak;
+(a)-(d) with the seed's always-attached linear tyre, (e) and (f) = (a) and (b) with tyre lift-off.
 
 Run: ``python scripts/reproduce_paper.py [--out results/paper]``.
 """
@@ -40,8 +41,8 @@ SEED = {  # what the seed reports (text of the Results and Summary sections)
 }
 
 
-def simulate(law, road):
-    return QuarterCar(VehicleParameters(), law).simulate(road)
+def simulate(law, road, lift_off: bool = False):
+    return QuarterCar(VehicleParameters(), law, tyre_lift_off=lift_off).simulate(road)
 
 
 def linear_for_step_overshoot(target_pct: float) -> float:
@@ -95,6 +96,7 @@ def case_numbers(step, bump) -> dict:
         "bump_suspension_compression_max_mm": 1e3 * b["suspension_compression_max_m"],
         "bump_weighted_acceleration_rms_m_s2": b["weighted_acceleration_rms_m_s2"],
         "bump_tyre_load_min": b["tyre_load_ratio_min"],
+        "bump_off_road_ms": 1e3 * b["tyre_off_road_time_s"],
         "min_absolute_pressure_MPa": (min(s["min_absolute_pressure_Pa"], b["min_absolute_pressure_Pa"]) / 1e6
                                       if "min_absolute_pressure_Pa" in s else None),
         "step_wall_time_ms": 1e3 * step.wall_time_s, "bump_wall_time_ms": 1e3 * bump.wall_time_s,
@@ -115,6 +117,7 @@ ROWS = [  # key, label, unit, decimals
     ("step_suspension_compression_max_mm", "step: max suspension compression", "mm", 1),
     ("bump_weighted_acceleration_rms_m_s2", "bump: Wk-weighted body acceleration RMS", "m/s^2", 2),
     ("bump_tyre_load_min", "bump: minimum tyre load / static (< 0: lift-off)", "1", 2),
+    ("bump_off_road_ms", "bump: time off the road (tyre load < 0.1 % of static)", "ms", 0),
     ("min_absolute_pressure_MPa", "min chamber pressure (absolute)", "MPa", 2),
 ]
 
@@ -193,15 +196,17 @@ def main(argv=None) -> int:
     c_bump = linear_for_bump_peak(SEED["bump_sprung_peak_cm"] / 100)
     c_comp, c_reb = asymmetric_for_step_overshoots(SEED["step_sprung_overshoot_pct"],
                                                    SEED["step_unsprung_overshoot_pct"])
-    laws = {
-        f"(a) linear {c48:.0f}": LinearDamper(c48),
-        "(b) nonlinear twin-tube": NonlinearDamper(),
-        f"(c) linear {c_comp:.0f} comp. / {c_reb:.0f} reb.": LinearDamper(c_comp, c_reb),
-        f"(d) linear {c_bump:.0f}": LinearDamper(c_bump),
+    laws = {  # name: (damper law, tyre lift-off)
+        f"(a) linear {c48:.0f}": (LinearDamper(c48), False),
+        "(b) nonlinear twin-tube": (NonlinearDamper(), False),
+        f"(c) linear {c_comp:.0f} comp. / {c_reb:.0f} reb.": (LinearDamper(c_comp, c_reb), False),
+        f"(d) linear {c_bump:.0f}": (LinearDamper(c_bump), False),
+        "(e) = (a), lift-off": (LinearDamper(c48), True),
+        "(f) = (b), lift-off": (NonlinearDamper(), True),
     }
     cases = {}
-    for name, law in laws.items():
-        step, bump = simulate(law, STEP), simulate(law, BUMP)
+    for name, (law, lift_off) in laws.items():
+        step, bump = simulate(law, STEP, lift_off), simulate(law, BUMP, lift_off)
         cases[name] = {"step": step, "bump": bump, "numbers": case_numbers(step, bump)}
     rebound_heavy = simulate(LinearDamper(300.0, 1500.0), STEP).metrics()["sprung"]
     md, csv_text = table(cases)
@@ -227,7 +232,7 @@ def main(argv=None) -> int:
 
 def readme(md: str, s: dict) -> str:
     """The results page: table, figures and the discussion (numbers filled in from this run)."""
-    a, b, c, d = (s["cases"][k] for k in s["cases"])
+    a, b, c, d, e, f = (s["cases"][k] for k in s["cases"])
     rh = s["rebound_heavy_300_1500_step"]
     comp, reb = s["asymmetric_for_both_overshoots_Ns_m"]["compression"], s["asymmetric_for_both_overshoots_Ns_m"]["rebound"]
     return f"""# The seed's quarter-car results, reproduced with shockid
@@ -246,7 +251,8 @@ height (5 % and, in parentheses, 2 %); unsprung phase = -omega_b (t_peak,wheel -
 Damper cases: (a) linear, fitted to the seed's 48 % sprung overshoot; (b) the bundled nonlinear
 twin-tube damper (physics.md section 5; it is *not* the seed's damper, whose valve data are not
 published); (c) asymmetric linear, fitted to both seed step overshoots; (d) linear, fitted to the seed's
-2 cm sprung bump peak.
+2 cm sprung bump peak. (a)-(d) use the seed's tyre (linear, always attached, as eqs 24-26); (e) and (f)
+repeat (a) and (b) with a tyre that can leave the road (`--tyre-lift-off`: load cut smoothly at zero).
 
 {md}
 Figures: `fig09_step.png`, `fig10_bump.png`, `fig11_unsprung_bump.png`, `fig12_sprung_bump.png`
@@ -273,25 +279,30 @@ Figures: `fig09_step.png`, `fig10_bump.png`, `fig11_unsprung_bump.png`, `fig12_s
   ((a) {a['step_unsprung_settling_s']:.2f} / {a['step_unsprung_settling_2pct_s']:.2f} s,
   (c) {c['step_unsprung_settling_s']:.2f} / {c['step_unsprung_settling_2pct_s']:.2f} s): the band the seed used for the
   wheel is unclear.
-- **Sprung bump peak (2 cm = 40 %): reproducible, but with yet another damper.** Case (a) gives
-  {a['bump_sprung_peak_cm']:.2f} cm; {s['linear_for_2cm_bump_peak_Ns_m']:.0f} N s/m (case d) gives 2 cm and then only
+- **Sprung bump peak (2 cm = 40 %): reproducible with the attached tyre, but with yet another damper.**
+  Case (a) gives {a['bump_sprung_peak_cm']:.2f} cm; {s['linear_for_2cm_bump_peak_Ns_m']:.0f} N s/m (case d) gives 2 cm and then only
   {d['step_sprung_overshoot_pct']:.0f} % step overshoot (physics.md's estimate of 1.5-2 kN s/m holds).
 - **Unsprung bump phase (-11.25 deg): not reproduced.** Every case lags by
   {-max(x['bump_unsprung_phase_deg'] for x in s['cases'].values()):.0f} to
   {-min(x['bump_unsprung_phase_deg'] for x in s['cases'].values()):.0f} deg at the wheel's peak. The wheel-hop mode
   ({s['undamped_modes_rad_s'][1]:.0f} rad/s) is only about twice omega_b, so the wheel cannot follow the 0.08 s bump
-  that closely. The seed does not define its phase (-11.25 deg is exactly 1/32 of a cycle); a phase from
-  a fit of the whole pulse would give other numbers than ours (time of the peak).
+  that closely. The seed does not define its phase (-11.25 deg is exactly 1/32 of a cycle); we take it from
+  the time of the wheel's peak, and a phase from, say, a fit of the whole pulse could differ.
 - **"7.2 rad/s" is not the undamped body mode** ({s['undamped_modes_rad_s'][0]:.2f} rad/s): it matches the damped
   frequency read from the step response of case (c) ({c['natural_frequency_rad_s']:.2f} rad/s); case (a) gives
   {a['natural_frequency_rad_s']:.2f} rad/s. pi / peak time (the reading physics.md suggests) is
   {a['pi_over_peak_time_rad_s']:.1f}-{c['pi_over_peak_time_rad_s']:.1f} rad/s for the linear cases here: not 7.2.
   A rebound-heavy damper lowers it (300 / 1500 N s/m compression / rebound:
   {rh['pi_over_peak_time_rad_s']:.2f} rad/s) but then overshoots only {rh['overshoot_pct']:.0f} %, not 48 %.
-- **Tyre lift-off.** After the bump the linear, always-attached tyre pulls the wheel back (minimum tyre load
-  {a['bump_tyre_load_min']:.2f} of static in case a, below zero in every case): a real wheel leaves the road here,
-  which neither the seed nor this model describes; the bump numbers after the crest are therefore only
-  as good as that assumption.
+- **Tyre lift-off.** After the crest the seed's linear, always-attached tyre pulls the wheel back down
+  (minimum tyre load {a['bump_tyre_load_min']:.2f} of static in case a, below zero in every attached case). With
+  a tyre that can leave the road the wheel is airborne for {e['bump_off_road_ms']:.0f} ms in case (e), and the
+  sprung peak rises from {a['bump_sprung_peak_cm']:.2f} to {e['bump_sprung_peak_cm']:.2f} cm
+  ({e['bump_sprung_peak_pct']:.0f} % of the bump; seed 40 %): once nothing pulls the wheel down, the damper that
+  matches the seed's step comes close to the seed's sprung bump peak too. The wheel's own peak and phase
+  hardly change ({e['bump_unsprung_increase_pct']:.0f} %, {e['bump_unsprung_phase_deg']:.0f} deg): the wheel peaks within a
+  few milliseconds of leaving the road. The seed does not say how it treated the tyre (its eqs 24-26 are
+  the attached linear tyre); this is a plausible reading, not proof.
 - **The bundled nonlinear damper (b)** is a stiffly valved passenger-car damper (0.68 kN compression, 1.29 kN
   rebound at 0.52 m/s) on a light quarter car: it nearly removes the sprung step overshoot
   ({b['step_sprung_overshoot_pct']:.1f} %), settles in {b['step_sprung_settling_s']:.2f} s, and keeps the sprung bump peak
