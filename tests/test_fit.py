@@ -161,3 +161,20 @@ def test_bad_free_parameters_are_named():
         FitProblem(loops, free=("rebound_valve.shim",))
     with pytest.raises(ParameterError, match="check_valve.bleed_area = 0"):
         FitProblem(loops, free=("check_valve.bleed_area",))
+
+
+def test_prediction_band_is_the_linear_propagation_of_the_fit_covariance(exact_fit):
+    """One free parameter: the band is |dF/dp| x stderr, checked against a finite difference."""
+    truth, loops, _ = exact_fit
+    noisy = _loops(truth, tests=((0.05, 2.0),), noise=0.01, seed=3)
+    result = fit(FitProblem(noisy, initial=truth, free=("rebound_valve.bleed_area",)))
+    model = IdentifiedModel.from_fit(result)
+    phase, force, band = model.predicted_band(0.05, 2.0, points=50)
+    stderr = result.estimates["rebound_valve.bleed_area"].stderr
+    assert stderr > 0
+    rig = DamperRig(with_values(model.parameters, {"rebound_valve.bleed_area":
+                                                   model.parameters.rebound_valve.bleed_area + stderr}),
+                    model.settings)
+    shifted = rig.sine(0.05, 2.0, cycles=1, points_per_cycle=50).force[:50]
+    np.testing.assert_allclose(force, model.simulate_sine(0.05, 2.0).force[::4][:50], rtol=1e-4, atol=0.5)
+    np.testing.assert_allclose(band, np.abs(shifted - force), rtol=0.05, atol=0.05)
