@@ -23,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("--params", metavar="FILE.toml", help="damper parameter file (default: the bundled damper)")
     p.add_argument("--integrator", choices=("cvodes", "idas"), default="cvodes")
     p.add_argument("--rtol", type=float, default=1e-6, help="integrator relative tolerance")
+    p.add_argument("--jit", action="store_true",
+                   help="compile the model with the C compiler first (about 0.3 s, then ~1.4 x faster)")
     p.add_argument("--out", metavar="DIR", help="write CSV time histories and plots to DIR")
     p.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
     p.set_defaults(func=run_damper)
@@ -40,11 +42,12 @@ def _describe_sine(summary: dict) -> str:
 def run_damper(args: argparse.Namespace) -> int:
     from .cli import load_damper_parameters, print_json
     from .errors import InputError
-    from .plotting import plot_rig_tests, plot_velocity_sweep
+    from .io_utils import atomic_write_text
     from .simulate import DamperRig, SolverSettings
     from .units import parse_quantity
 
-    rig = DamperRig(load_damper_parameters(args.params), SolverSettings(method=args.integrator, rtol=args.rtol))
+    rig = DamperRig(load_damper_parameters(args.params), SolverSettings(method=args.integrator, rtol=args.rtol,
+                                                                         jit=args.jit))
     out = Path(args.out) if args.out else None
     if args.sine:
         amplitude = parse_quantity(args.sine[0], "length", "--sine AMPLITUDE")
@@ -58,9 +61,8 @@ def run_damper(args: argparse.Namespace) -> int:
         if out:
             label = f"{amplitude * 1e3:g} mm, {frequency:g} Hz"
             result.to_csv(out / "sine.csv")
-            plot_rig_tests([(label, result.displacement, result.velocity, result.force)], out / "sine.png",
-                           title=f"sine test {label}")
-            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            result.plot(out / "sine.png", label=label)
+            atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
         if args.json:
             print_json(summary)
         else:
@@ -77,8 +79,7 @@ def run_damper(args: argparse.Namespace) -> int:
     sweep = rig.velocity_sweep(velocities, stroke=stroke)
     if out:
         sweep.to_csv(out / "velocity_sweep.csv")
-        plot_velocity_sweep(sweep.velocity, sweep.compression_force, sweep.rebound_force,
-                            out / "velocity_sweep.png", title=f"peak force, stroke {stroke * 1e3:g} mm")
+        sweep.plot(out / "velocity_sweep.png")
     if args.json:
         print_json(sweep.summary())
     else:

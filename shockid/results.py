@@ -89,6 +89,12 @@ class SimulationResult:
         text = SIGN_NOTE + "\n" + self.to_pandas().to_csv(index=False, float_format="%.10g")
         return atomic_write_text(Path(path), text)
 
+    def plot(self, path: str | Path, label: str = "simulated") -> Path:
+        """Force-displacement and force-velocity plot as PNG."""
+        from .plotting import plot_rig_tests
+
+        return plot_rig_tests([(label, self.displacement, self.velocity, self.force)], Path(path))
+
 
 @dataclass
 class VelocitySweepResult:
@@ -117,3 +123,10 @@ class VelocitySweepResult:
 
     def to_csv(self, path: str | Path) -> Path:
         return atomic_write_text(Path(path), self.to_pandas().to_csv(index=False, float_format="%.10g"))
+
+    def plot(self, path: str | Path) -> Path:
+        """Peak force against peak velocity as PNG."""
+        from .plotting import plot_velocity_sweep
+
+        return plot_velocity_sweep(self.velocity, self.compression_force, self.rebound_force, Path(path),
+                                   title=f"peak force, stroke {self.stroke * 1e3:g} mm")
