@@ -105,3 +105,20 @@ class LinearDamper:
     def describe(self) -> str:
         c, r = self.values
         return f"linear damper {c:.0f} N s/m" if c == r else f"linear damper {c:.0f} / {r:.0f} N s/m (comp. / reb.)"
+
+
+def as_damper_law(damper):
+    """A damper law from a law, a :class:`DamperParameters`, an identified model (anything with
+    ``.parameters``), a number (linear damping [N s/m]) or ``None`` (the bundled nonlinear damper)."""
+    if damper is None:
+        return NonlinearDamper()
+    if isinstance(damper, (NonlinearDamper, LinearDamper)):
+        return damper
+    if isinstance(damper, DamperParameters):
+        return NonlinearDamper(damper)
+    if isinstance(getattr(damper, "parameters", None), DamperParameters):
+        return NonlinearDamper(damper.parameters)
+    if isinstance(damper, (int, float)) and not isinstance(damper, bool):
+        return LinearDamper(float(damper))
+    raise ParameterError(f"cannot use {type(damper).__name__} as a damper (give a DamperParameters, an identified "
+                         "model, a LinearDamper or a damping coefficient in N s/m)")

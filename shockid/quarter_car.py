@@ -22,7 +22,7 @@ import time as _time
 import casadi as ca
 import numpy as np
 
-from .damper_laws import LinearDamper, NonlinearDamper
+from .damper_laws import LinearDamper, NonlinearDamper, as_damper_law
 from .errors import InputError, IntegratorError
 from .params import flatten
 from .quarter_car_result import QuarterCarResult
@@ -141,14 +141,15 @@ def time_grid(duration: float, sample_rate: float) -> tuple[float, ...]:
 
 
 class QuarterCar:
-    """A quarter car with a damper law (:class:`NonlinearDamper` or :class:`LinearDamper`); with
+    """A quarter car with a damper: a law (:class:`NonlinearDamper`, :class:`LinearDamper`), damper
+    parameters, an identified model or a linear coefficient [N s/m] (:func:`as_damper_law`); with
     ``tyre_lift_off`` the wheel may leave the road (default: the linear tyre stays attached)."""
 
     def __init__(self, vehicle: VehicleParameters | None = None, damper=None,
                  settings: SolverSettings | None = None, tyre_lift_off: bool = False):
         self.tyre_lift_off = bool(tyre_lift_off)
         self.vehicle = vehicle if vehicle is not None else VehicleParameters()
-        self.damper = damper if damper is not None else NonlinearDamper()
+        self.damper = as_damper_law(damper)
         self.settings = settings if settings is not None else SolverSettings(rtol=1e-7, atol=1e-8)
         self.vehicle_values = np.array(list(flatten(self.vehicle).values()))
 

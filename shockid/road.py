@@ -212,7 +212,11 @@ def iso8608(road_class: str, speed: float, length: float, seed: int, components:
 
 
 class SampledProfile(Road):
-    """Piecewise-linear road through ``heights`` [m] at increasing ``times`` [s], relative to the first."""
+    """Piecewise-linear road through ``heights`` [m] at increasing ``times`` [s], relative to the first.
+
+    Every model evaluation looks the height up through all samples (``casadi.pw_lin``): resample
+    long profiles to a few hundred to a thousand points (about 50 us per evaluation for 500 samples).
+    """
 
     kind = "profile"
 

@@ -165,3 +165,14 @@ def test_a_step_beyond_the_damper_travel_fails_with_a_hint():
         QuarterCar().simulate(Step(0.12), duration=0.5)
     frame = linear_quarter_car(1000.0).simulate(Step(0.05), duration=0.5).to_pandas()
     assert frame.index.name == "time" and "sprung_acceleration" in frame
+
+
+def test_the_quarter_car_takes_parameters_models_and_coefficients_as_dampers():
+    from shockid.damper_params import default_damper
+
+    assert isinstance(QuarterCar(damper=default_damper()).damper, NonlinearDamper)
+    assert isinstance(QuarterCar().damper, NonlinearDamper)
+    linear = QuarterCar(damper=1270.0).damper
+    assert isinstance(linear, LinearDamper) and list(linear.values) == [1270.0, 1270.0]
+    with pytest.raises(ParameterError, match="cannot use str"):
+        QuarterCar(damper="soft")
