@@ -111,12 +111,16 @@ class SymbolicQuarterCar:
         z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)] + [0.0] * len(WORK_NAMES)
         self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])
 
-    def integrator(self, grid: tuple[float, ...], settings: SolverSettings) -> ca.Function:
-        """States ``[z; work / WORK_SCALE]`` on ``grid``; parameters ``[vehicle; damper; road]``."""
+    def integrator(self, grid: tuple[float, ...], settings: SolverSettings, max_step: float | None) -> ca.Function:
+        """States ``[z; work / WORK_SCALE]`` on ``grid``; parameters ``[vehicle; damper; road]``;
+        steps of at most ``max_step`` [s] (the road's, if it has quiet stretches)."""
         work = ca.SX.sym("work", len(WORK_NAMES))
         dae = {"x": ca.vertcat(self.z, work), "t": self.t, "p": self.p,
                "ode": ca.cse(ca.vertcat(self.zdot, self.power / WORK_SCALE))}
-        return ca.integrator("quarter_car", settings.method, dae, grid[0], list(grid), settings.casadi_options())
+        options = settings.casadi_options()
+        if max_step is not None:
+            options["max_step_size"] = max_step
+        return ca.integrator("quarter_car", settings.method, dae, grid[0], list(grid), options)
 
 
 _SYMBOLIC: dict[tuple, SymbolicQuarterCar] = {}
@@ -168,8 +172,8 @@ class QuarterCar:
         grid = time_grid(duration, sample_rate)
         symbolic = self.symbolic(road)
         t0 = _time.perf_counter()
-        key = (self.damper.structure, road.structure, self.tyre_lift_off, grid, self.settings)
-        integrator = _cached(_INTEGRATORS, key, lambda: symbolic.integrator(grid, self.settings))
+        key = (self.damper.structure, road.structure, self.tyre_lift_off, grid, self.settings, road.max_step)
+        integrator = _cached(_INTEGRATORS, key, lambda: symbolic.integrator(grid, self.settings, road.max_step))
         build = _time.perf_counter() - t0
         p = self.parameter_vector(road)
         t0 = _time.perf_counter()

@@ -75,6 +75,7 @@ class Road:
 
     kind = "road"
     transient = False  # a step or a bump: overshoot, rise and settling metrics apply
+    max_step = None  # s: largest integrator step, so that a short input after a quiet start is not stepped over
 
     def __init__(self, values, amplitude: float, start: float, end: float, stationary_from: float):
         self.values = np.asarray(values, dtype=float)
@@ -108,6 +109,7 @@ class Step(Road):
             raise InputError(f"step ramp = {ramp:g} s must be positive (a short smooth ramp, e.g. 5ms)")
         super().__init__([height, ramp, start], abs(height) or 1.0, start, start + ramp, start)
         self.height = float(height)
+        self.max_step = ramp / 2
 
     def profile(self, t, vector):
         height, ramp, start = vector[0], vector[1], vector[2]
@@ -128,6 +130,7 @@ class Bump(Road):
         self.omega = math.pi * speed / length  # rad/s, seed omega_b
         self.crossing_time = length / speed
         super().__init__([height, self.omega, start], abs(height) or 1.0, start, start + self.crossing_time, start)
+        self.max_step = self.crossing_time / 4
 
     @property
     def peak_time(self) -> float:
@@ -230,6 +233,7 @@ class SampledProfile(Road):
             raise InputError("road profile: heights must be finite numbers")
         h = h - h[0]
         super().__init__(np.concatenate([t, h]), float(np.max(np.abs(h))) or 1.0, t[0], t[-1], t[0])
+        self.max_step = float(np.min(np.diff(t)))
 
     def profile(self, t, vector):
         n = (vector.shape[0] if hasattr(vector, "shape") else len(vector)) // 2

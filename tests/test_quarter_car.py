@@ -176,3 +176,12 @@ def test_the_quarter_car_takes_parameters_models_and_coefficients_as_dampers():
     assert isinstance(linear, LinearDamper) and list(linear.values) == [1270.0, 1270.0]
     with pytest.raises(ParameterError, match="cannot use str"):
         QuarterCar(damper="soft")
+
+
+@pytest.mark.parametrize("road, late", [(Bump(0.05, 0.2, 2.5), Bump(0.05, 0.2, 2.5, start=0.5)),
+                                        (Step(0.05), Step(0.05, start=0.5))], ids=["bump", "step"])
+def test_a_late_road_input_is_not_stepped_over(road, late):
+    car = QuarterCar()
+    early = car.simulate(road, duration=2.0)["sprung_displacement"]
+    delayed = car.simulate(late, duration=2.5)["sprung_displacement"][500:]
+    np.testing.assert_allclose(delayed, early, atol=1e-5 * np.max(np.abs(early)))
