@@ -8,11 +8,11 @@ stroke ``x = x1 - x2`` (compression positive) and compression-positive damper fo
 
 By default the tyre stays attached to the road (linear, it may pull); with ``tyre_lift_off`` the
 total tyre load ``(Ms + Mu) g + Kt (xo - x1) + Ct (xo' - x1')`` is cut smoothly at zero (the wheel
-leaves the road). ``F_d0`` is the damper's force at rest (the gas rod force of the twin-tube damper); the spring
-preload carries the weight less ``F_d0``, so the car is in equilibrium at rest on level road. The
-damper's internal states (chamber pressures, gas volume) are integrated together with the
-vehicle states in one stiff system (CVODES/IDAS). Vehicle, damper and road parameters are one
-symbolic parameter input: one cached integrator per structure and time grid.
+leaves the road). ``F_d0`` is the damper's force at rest (the gas rod force of the twin-tube
+damper); the spring preload carries the weight less ``F_d0``, so the car is in equilibrium at rest
+on level road. The damper's internal states (chamber pressures, gas volume) are integrated
+together with the vehicle states in one stiff system (CVODES/IDAS). Vehicle, damper and road
+parameters are one symbolic parameter input: one cached integrator per structure and time grid.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ import numpy as np
 from .damper_laws import LinearDamper, NonlinearDamper, as_damper_law
 from .errors import InputError, IntegratorError
 from .params import flatten
+from .physics.smooth import smooth_max0
 from .quarter_car_result import QuarterCarResult
 from .road import Road
 from .simulate import SolverSettings
-from .physics.smooth import smooth_max0
 from .vehicle_params import GRAVITY, VehicleParameters
 
 VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # x1, v1, x2, v2 in m, m/s: the integrator sees O(1) numbers
@@ -109,7 +109,7 @@ class SymbolicQuarterCar:
                                    [ca.vertcat(*[outputs[k] for k in self.output_names])])
         internal0 = law.initial_internal(damper)
         z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)] + [0.0] * len(WORK_NAMES)
-        self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])
+        self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])  # at rest, no work done yet
 
     def integrator(self, grid: tuple[float, ...], settings: SolverSettings, max_step: float | None) -> ca.Function:
         """States ``[z; work / WORK_SCALE]`` on ``grid``; parameters ``[vehicle; damper; road]``;

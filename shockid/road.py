@@ -16,7 +16,6 @@ parameter input and a numpy baseline evaluates the very same profile. Roads star
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
