@@ -185,3 +185,13 @@ def test_a_late_road_input_is_not_stepped_over(road, late):
     early = car.simulate(road, duration=2.0)["sprung_displacement"]
     delayed = car.simulate(late, duration=2.5)["sprung_displacement"][500:]
     np.testing.assert_allclose(delayed, early, atol=1e-5 * np.max(np.abs(early)))
+
+
+def test_the_megane_benchmark_oscillates_at_its_undamped_modes_when_lightly_damped():
+    vehicle = bundled_vehicle("megane")
+    mass = np.diag([vehicle.sprung_mass, vehicle.unsprung_mass])
+    ks, kt = vehicle.spring_stiffness, vehicle.tyre_stiffness
+    modes = np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(mass, [[ks, -ks], [-ks, ks + kt]])).real))
+    m = linear_quarter_car(50.0, vehicle=vehicle).simulate(Step(0.01), duration=5.0).metrics()
+    assert m["sprung"]["damped_frequency_rad_s"] == pytest.approx(modes[0], rel=5e-3)  # 9.05 rad/s
+    assert m["unsprung"]["damped_frequency_rad_s"] == pytest.approx(modes[1], rel=2e-2)  # 80 rad/s
