@@ -25,7 +25,7 @@ def register(targets) -> None:
                         "sine:amplitude=0.01,frequency=1.5 | iso8608:class=C,speed=20,length=500,seed=1 | "
                         "file:PATH[,speed=V]")
     p.add_argument("--duration", metavar="T", help="simulated time (default: 3 s after a step or bump, the road length)")
-    p.add_argument("--sample-rate", type=float, default=1000.0, help="output samples per second (default 1000)")
+    p.add_argument("--sample-rate", type=float, default=1000.0, help="output samples per second (default 1000; the Wk weighting needs a few hundred or more)")
     p.add_argument("--integrator", choices=("cvodes", "idas"), default="cvodes")
     p.add_argument("--rtol", type=float, default=1e-7, help="integrator relative tolerance")
     p.add_argument("--out", metavar="DIR", help="write the CSV time histories, summary.json and plots to DIR")
@@ -88,7 +88,6 @@ def _describe(metrics: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     from .cli import print_json
     from .io_utils import atomic_write_text
-    from .plotting_vehicle import plot_result
     from .quarter_car import QuarterCar
     from .road_spec import parse_road
     from .simulate import SolverSettings
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         out = Path(args.out)
         result.to_csv(out / "quarter_car.csv")
-        plot_result(result, out, f"{metrics['damper']}, {args.road}")
+        result.plot(out, f"{metrics['damper']}, {args.road}")
         atomic_write_text(out / "summary.json", json.dumps(metrics, indent=2, default=float) + "\n")
     if args.json:
         print_json(metrics)

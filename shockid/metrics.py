@@ -116,7 +116,11 @@ def bump_tracking(t, unsprung, bump) -> dict:
 
 def ride_metrics(t, signals: dict, static_tyre_load: float, window) -> dict:
     """Ride statistics over ``window`` (a boolean mask of samples): body acceleration (plain and
-    ISO 2631-1 Wk-weighted RMS, with the comfort band), suspension travel, dynamic tyre load."""
+    ISO 2631-1 Wk-weighted RMS, with the comfort band), suspension travel, dynamic tyre load.
+
+    For a step or a bump the window is the whole record, so RMS values depend on its duration; the
+    Wk filter needs a sample rate of a few hundred hertz or more (its band reaches 100 Hz).
+    """
     from .iso2631 import comfort_band, weighted_acceleration
 
     body = signals["sprung_acceleration"]

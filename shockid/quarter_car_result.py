@@ -96,6 +96,12 @@ class QuarterCarResult:
 
         return pd.DataFrame(self.signals, index=pd.Index(self.time, name="time"))
 
+    def plot(self, directory: Path, title: str = "") -> list[Path]:
+        """Write the standard plots (response, wheel and body against the road, ride) to ``directory``."""
+        from .plotting_vehicle import plot_result
+
+        return plot_result(self, directory, title or f"{self.damper}, {self.road.kind} road")
+
     def to_csv(self, path: Path) -> Path:
         """Write the time histories with units in the header (``name [unit]``)."""
         from .io_utils import atomic_write_text
