@@ -114,9 +114,9 @@ ROWS = [  # key, label, unit, decimals
     ("natural_frequency_rad_s", "'natural frequency' (step: damped, from crossings)", "rad/s", 2),
     ("pi_over_peak_time_rad_s", "pi / sprung step peak time", "rad/s", 2),
     ("step_suspension_compression_max_mm", "step: max suspension compression", "mm", 1),
-    ("bump_weighted_acceleration_rms_m_s2", "bump: Wk-weighted body acceleration RMS", "m/s^2", 2),
+    ("bump_weighted_acceleration_rms_m_s2", "bump: Wk-weighted body acceleration RMS over the 3.1 s record", "m/s^2", 2),
     ("bump_tyre_load_min", "bump: minimum tyre load / static (< 0: lift-off)", "1", 2),
-    ("bump_off_road_ms", "bump: time off the road (tyre load < 0.1 % of static)", "ms", 0),
+    ("bump_off_road_ms", "bump: time with tyre load < 0.1 % of static (off the road; attached tyre: pulling)", "ms", 0),
     ("min_absolute_pressure_MPa", "min chamber pressure (absolute)", "MPa", 2),
 ]
 
