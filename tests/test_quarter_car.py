@@ -195,3 +195,12 @@ def test_the_megane_benchmark_oscillates_at_its_undamped_modes_when_lightly_damp
     m = linear_quarter_car(50.0, vehicle=vehicle).simulate(Step(0.01), duration=5.0).metrics()
     assert m["sprung"]["damped_frequency_rad_s"] == pytest.approx(modes[0], rel=5e-3)  # 9.05 rad/s
     assert m["unsprung"]["damped_frequency_rad_s"] == pytest.approx(modes[1], rel=2e-2)  # 80 rad/s
+
+
+def test_cvodes_and_idas_agree_on_the_nonlinear_bump():
+    bump = Bump(0.05, 0.2, 2.5)
+    cvodes = QuarterCar(settings=SolverSettings("cvodes", rtol=1e-8, atol=1e-9)).simulate(bump, duration=1.0)
+    idas = QuarterCar(settings=SolverSettings("idas", rtol=1e-8, atol=1e-9)).simulate(bump, duration=1.0)
+    for name in ("sprung_displacement", "unsprung_displacement", "damper_force"):
+        scale = np.max(np.abs(cvodes[name]))
+        np.testing.assert_allclose(idas[name], cvodes[name], atol=1e-5 * scale, err_msg=name)
