@@ -81,6 +81,11 @@ def _describe(metrics: dict) -> str:
         b = metrics["bump"]
         lines.append(f"  bump: unsprung peak ratio {b['unsprung_peak_ratio']:.3f}, phase {b['unsprung_phase_deg']:.1f} deg; "
                      f"sprung peak ratio {b['sprung_peak_ratio']:.3f}")
+    if "sine" in metrics:
+        h = metrics["sine"]
+        lines.append(f"  sine {h['frequency_Hz']:.3g} Hz: sprung/road {h['sprung_amplitude_ratio']:.3f} "
+                     f"({h['sprung_phase_deg']:.1f} deg), unsprung/road {h['unsprung_amplitude_ratio']:.3f} "
+                     f"({h['unsprung_phase_deg']:.1f} deg)")
     lines += [f"warning: {w}" for w in metrics["warnings"]]
     return "\n".join(lines)
 

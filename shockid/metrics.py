@@ -114,6 +114,16 @@ def bump_tracking(t, unsprung, bump) -> dict:
     }
 
 
+def harmonic_response(t, y, road_height, omega: float) -> tuple[float, float]:
+    """Amplitude ratio and phase [deg] of ``y`` to the road at ``omega`` [rad/s] (least squares on
+    ``sin, cos, 1``; negative phase: ``y`` lags the road)."""
+    basis = np.column_stack([np.sin(omega * t), np.cos(omega * t), np.ones_like(t)])
+    (ys, yc, _), *_ = np.linalg.lstsq(basis, y, rcond=None)
+    (rs, rc, _), *_ = np.linalg.lstsq(basis, road_height, rcond=None)
+    ratio = complex(ys, yc) / complex(rs, rc)
+    return abs(ratio), math.degrees(math.atan2(ratio.imag, ratio.real))
+
+
 def ride_metrics(t, signals: dict, static_tyre_load: float, window) -> dict:
     """Ride statistics over ``window`` (a boolean mask of samples): body acceleration (plain and
     ISO 2631-1 Wk-weighted RMS, with the comfort band), suspension travel, dynamic tyre load.

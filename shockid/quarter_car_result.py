@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import bump_tracking, ride_metrics, transient_metrics
+from .metrics import bump_tracking, harmonic_response, ride_metrics, transient_metrics
 from .road import Bump, Road
 from .vehicle_params import VehicleParameters
 
@@ -63,7 +63,8 @@ class QuarterCarResult:
         return window if np.count_nonzero(window) > 10 else np.ones_like(self.time, dtype=bool)
 
     def metrics(self) -> dict:
-        """Transient metrics of both masses, ride metrics, and the bump tracking for a bump."""
+        """Transient metrics of both masses, ride metrics, the bump tracking for a bump and the
+        transmissibility (amplitude ratio and phase to the road) for a sine road."""
         road, s, t = self.road, self.signals, self.time
         out: dict = {}
         for mass in ("sprung", "unsprung"):
@@ -78,6 +79,13 @@ class QuarterCarResult:
         if isinstance(road, Bump):
             out["bump"] = bump_tracking(t, s["unsprung_displacement"], road)
             out["bump"]["sprung_peak_ratio"] = out["sprung"]["peak_m"] / road.height
+        if road.kind == "sine":
+            window = self.stationary_window()
+            out["sine"] = {"frequency_Hz": road.omega / (2 * np.pi)}
+            for mass in ("sprung", "unsprung"):
+                ratio, phase = harmonic_response(t[window], s[f"{mass}_displacement"][window],
+                                                 s["road_height"][window], road.omega)
+                out["sine"][f"{mass}_amplitude_ratio"], out["sine"][f"{mass}_phase_deg"] = ratio, phase
         if "p2" in s:
             out["min_absolute_pressure_Pa"] = float(min(np.min(s["p2"]), np.min(s["p3"])))
         out["energy"] = None if self.tyre_lift_off else self.energy_balance()

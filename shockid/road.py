@@ -68,8 +68,9 @@ class Road:
 
     ``kind`` and the length of ``values`` fix the structure (one cached integrator per structure).
     ``amplitude`` [m] is the reference height of the metrics (step height, bump height, sine or
-    random-road RMS; 1 m for a level road), ``start`` [s] the time the input begins, ``end`` [s] the end of the input's
-    natural duration and ``stationary_from`` [s] the time after which ride statistics are taken.
+    random-road RMS; 1 m for a level road), ``start`` [s] the time the input begins, ``end`` [s] the
+    end of the input's natural duration and ``stationary_from`` [s] the time after which ride
+    statistics are taken.
     """
 
     kind = "road"
@@ -175,7 +176,7 @@ def sine(amplitude: float, frequency: float, duration: float = 5.0, fade: float 
     if frequency <= 0:
         raise InputError(f"sine frequency = {frequency:g} Hz must be positive")
     road = SumOfSines([amplitude], [2 * math.pi * frequency], [0.0], fade, duration)
-    road.kind = "sine"
+    road.kind, road.omega = "sine", 2 * math.pi * frequency
     return road
 
 

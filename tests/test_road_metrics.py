@@ -156,3 +156,14 @@ def test_road_specs_parse_and_name_their_errors(tmp_path):
     (tmp_path / "bad.csv").write_text("t,z\n0,1\n1,2\n")
     with pytest.raises(InputError, match="'height' column"):
         read_road_csv(tmp_path / "bad.csv")
+
+
+@pytest.mark.parametrize("frequency", [1.2, 4.0, 13.0])
+def test_sine_transmissibility_matches_the_frequency_response(frequency):
+    vehicle, damping = VehicleParameters(), 1270.0
+    road = sine(0.01, frequency, duration=8.0)
+    m = linear_quarter_car(damping, vehicle=vehicle).simulate(road).metrics()["sine"]
+    omega = 2 * math.pi * frequency
+    h_body = _body_acceleration_response(vehicle, damping, omega) / (1j * omega) ** 2
+    assert m["sprung_amplitude_ratio"] == pytest.approx(abs(h_body), rel=1e-3)  # start transient left
+    assert m["sprung_phase_deg"] == pytest.approx(math.degrees(np.angle(h_body)), abs=0.1)
