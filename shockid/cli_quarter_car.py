@@ -24,8 +24,10 @@ def register(targets) -> None:
                    help="e.g. step:height=0.05 | bump:height=0.05,length=0.2,speed=2.5 | "
                         "sine:amplitude=0.01,frequency=1.5 | iso8608:class=C,speed=20,length=500,seed=1 | "
                         "file:PATH[,speed=V]")
-    p.add_argument("--duration", metavar="T", help="simulated time (default: 3 s after a step or bump, the road length)")
-    p.add_argument("--sample-rate", type=float, default=1000.0, help="output samples per second (default 1000; the Wk weighting needs a few hundred or more)")
+    p.add_argument("--duration", metavar="T",
+                   help="simulated time (default: 3 s after a step or bump, the road length)")
+    p.add_argument("--sample-rate", type=float, default=1000.0,
+                   help="output samples per second (default 1000; the Wk weighting needs a few hundred or more)")
     p.add_argument("--integrator", choices=("cvodes", "idas"), default="cvodes")
     p.add_argument("--rtol", type=float, default=1e-7, help="integrator relative tolerance")
     p.add_argument("--out", metavar="DIR", help="write the CSV time histories, summary.json and plots to DIR")
@@ -65,7 +67,8 @@ def _describe(metrics: dict) -> str:
         return "n/a" if value is None else f"{value * scale:.3g}{unit}"
 
     lines = [
-        f"{metrics['damper']} on {metrics['road']} road ({metrics['integrator']}, {metrics['wall_time_s'] * 1e3:.0f} ms)",
+        f"{metrics['damper']} on {metrics['road']} road "
+        f"({metrics['integrator']}, {metrics['wall_time_s'] * 1e3:.0f} ms)",
         f"  sprung:   peak {fmt(s['peak_m'], 100, ' cm')}, overshoot {fmt(s['overshoot_pct'], 1, ' %')}, "
         f"settling 2 % {fmt(s['settling_time_2pct_s'], 1, ' s')} / 5 % {fmt(s['settling_time_5pct_s'], 1, ' s')}",
         f"  unsprung: peak {fmt(u['peak_m'], 100, ' cm')}, overshoot {fmt(u['overshoot_pct'], 1, ' %')}, "
@@ -74,12 +77,14 @@ def _describe(metrics: dict) -> str:
         f"{metrics['weighted_acceleration_rms_m_s2']:.3g} m/s^2 ({metrics['comfort_band']})",
         f"  suspension travel max {metrics['suspension_travel_max_m'] * 1e3:.1f} mm, tyre load ratio RMS "
         f"{metrics['tyre_load_ratio_rms']:.3f}, min {metrics['tyre_load_ratio_min']:.3f}"
-        + (f" (lift-off, {metrics['tyre_off_road_time_s'] * 1e3:.0f} ms off the road)" if metrics["tyre_lift_off"] else "")
+        + (f" (lift-off, {metrics['tyre_off_road_time_s'] * 1e3:.0f} ms off the road)"
+           if metrics["tyre_lift_off"] else "")
         + f"; tyre {metrics['tyre_model']}",
     ]
     if "bump" in metrics:
         b = metrics["bump"]
-        lines.append(f"  bump: unsprung peak ratio {b['unsprung_peak_ratio']:.3f}, phase {b['unsprung_phase_deg']:.1f} deg; "
+        lines.append(f"  bump: unsprung peak ratio {b['unsprung_peak_ratio']:.3f}, "
+                     f"phase {b['unsprung_phase_deg']:.1f} deg; "
                      f"sprung peak ratio {b['sprung_peak_ratio']:.3f}")
     if "sine" in metrics:
         h = metrics["sine"]
@@ -102,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     road = parse_road(args.road)
     duration = parse_quantity(args.duration, "time", "--duration") if args.duration else None
     car = QuarterCar(load_vehicle(args.vehicle), _damper_law(args),
-                     SolverSettings(method=args.integrator, rtol=args.rtol, atol=1e-8), tyre_lift_off=args.tyre_lift_off)
+                     SolverSettings(method=args.integrator, rtol=args.rtol, atol=1e-8),
+                     tyre_lift_off=args.tyre_lift_off)
     result = car.simulate(road, duration=duration, sample_rate=args.sample_rate)
     metrics = result.metrics()
     if args.out:

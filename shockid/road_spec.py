@@ -84,7 +84,8 @@ def parse_road(spec: str) -> Road:
         return Bump(v["height"], v["length"], v["speed"], v.get("start", 0.0))
     if kind == "sine":
         return sine(v["amplitude"], v["frequency"], v.get("duration", 5.0), v.get("fade", 0.5))
-    return iso8608(v["class"], v["speed"], v["length"], v["seed"], v.get("components", ISO8608_COMPONENTS), v.get("fade", 1.0))
+    return iso8608(v["class"], v["speed"], v["length"], v["seed"], v.get("components", ISO8608_COMPONENTS),
+                   v.get("fade", 1.0))
 
 
 def _column(header: list[str], word: str):

@@ -127,7 +127,8 @@ def test_metrics_of_an_analytic_second_order_step():
     assert m["pi_over_peak_time_rad_s"] == pytest.approx(wd, rel=1e-5)
     # settling: the envelope bound 4/(zeta wn) is an upper estimate; check the definition directly
     ts = m["settling_time_2pct_s"]
-    assert np.all(np.abs(y[t > ts + 1e-3] - 1) <= 0.02) and abs(np.interp(ts, t, y) - 1) == pytest.approx(0.02, abs=1e-4)
+    assert np.all(np.abs(y[t > ts + 1e-3] - 1) <= 0.02)
+    assert abs(np.interp(ts, t, y) - 1) == pytest.approx(0.02, abs=1e-4)
     assert m["settling_time_5pct_s"] < ts
     assert m["rise_time_s"] == pytest.approx(rise_time(t, y, 1.0))
     assert settling_time(t, np.ones(5), 1.0, 0.02, 0.0) == 0.0
