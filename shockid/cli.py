@@ -22,8 +22,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def print_json(data) -> None:
-    """Machine-readable output on stdout."""
-    sys.stdout.write(json.dumps(data, indent=2, default=float) + "\n")
+    """Machine-readable output on stdout (non-finite numbers as null)."""
+    from .io_utils import json_safe
+
+    sys.stdout.write(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
 
 
 def load_damper_parameters(path: str | None):

@@ -22,7 +22,8 @@ def register(sub) -> None:
                                   "rebound and compression bleeds and stacks)")
     p.add_argument("--fix", default="", help="NAME=VALUE,... held fixed (units allowed: 50psi, 0.15mm)")
     p.add_argument("--force-offset", action="store_true",
-                   help="also fit a load-cell zero offset [N] (rig.force_offset), shared by the tests")
+                   help="also fit a load-cell zero offset [N] (rig.force_offset); shared by the tests unless "
+                        "named in --per-test; validate adds a shared one to its predictions")
     p.add_argument("--per-test", default="", help="free parameters fitted separately for each test")
     p.add_argument("--init", metavar="FILE.toml", help="starting parameter set (default: the bundled damper)")
     p.add_argument("--method", choices=("trf", "ipopt"), default="trf",
@@ -65,13 +66,18 @@ def run_fit(args: argparse.Namespace) -> int:
 
     initial = load_damper_parameters(args.init)
     loops = _read_loops(args)
-    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else DEFAULT_FREE
+    fixed = parse_assignments(args.fix, initial)
+    if args.free is not None:
+        free = tuple(n.strip() for n in args.free.split(",") if n.strip())
+    else:  # the default set, less what the user fixed
+        free = tuple(n for n in DEFAULT_FREE if n not in {f.split("[")[0] for f in fixed})
     if args.force_offset:
         free = (*free, FORCE_OFFSET)
-    problem = FitProblem(loops, initial=initial, free=free, fixed=parse_assignments(args.fix, initial),
+    problem = FitProblem(loops, initial=initial, free=free, fixed=fixed,
                          per_test=tuple(n.strip() for n in args.per_test.split(",") if n.strip()))
     if not args.json:
-        sys.stderr.write(f"fitting {len(free)} parameters to {len(loops)} tests ({args.method})\n")
+        sys.stderr.write(f"fitting {problem.theta_size} variables ({', '.join(free)}) to {len(loops)} tests "
+                         f"({args.method})\n")
     result = fit(problem, method=args.method, multistart=args.multistart,
                  progress=_progress if sys.stderr.isatty() and not args.json else None)
     out = Path(args.out)
@@ -101,7 +107,7 @@ def _print_fit(result, out: Path) -> None:
 def run_validate(args: argparse.Namespace) -> int:
     from .cli import print_json
     from .fit_problem import loop_forces
-    from .fit_result import test_errors
+    from .fit_result import loop_errors
     from .model_file import load_model
     from .params import parse_assignments, with_values
     from .report import plot_test
@@ -109,12 +115,14 @@ def run_validate(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     parameters = with_values(model.parameters, parse_assignments(args.set, model.parameters))
     loops = _read_loops(args)
-    errors = [test_errors(loop, force) for loop, force in zip(loops, loop_forces(parameters, loops, model.settings))]
+    forces = loop_forces(parameters, loops, model.settings, model.discard_cycles)
+    errors = [loop_errors(loop, force + model.force_offset) for loop, force in zip(loops, forces)]
     if args.out:
         for i, t in enumerate(errors):
             plot_test(t, Path(args.out) / f"prediction_{i + 1:02d}.png")
     if args.json:
-        print_json({"model": str(args.model), "changes": args.set, "tests": [t.as_dict() for t in errors]})
+        print_json({"model": str(args.model), "changes": args.set, "force_offset_N": model.force_offset,
+                    "tests": [t.as_dict() for t in errors]})
     else:
         for t in errors:
             print(f"{t.name}: NRMSE {100 * t.nrmse:.2f} %, peak error compression "

@@ -68,50 +68,47 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test", discard_
     """Reduce a sine test's samples to a :class:`SineLoop` (see module docstring).
 
     ``sine`` (a :class:`shockid.signals.SineFit`) and ``keep`` (the samples of the steady cycles)
-    come from the rig reader's cycle analysis when available; otherwise the sine is fitted to the
-    whole record and the whole cycles after the first ``discard_cycles`` are kept.
+    come from the rig reader's cycle analysis; without them the same analysis
+    (:func:`shockid.cycles.analyse_cycles`) runs here, dropping ``discard_cycles`` start-up cycles.
     """
-    from .signals import dominant_frequency, fit_sine
+    from .cycles import analyse_cycles
 
     time = np.asarray(time, dtype=float)
     displacement = np.asarray(displacement, dtype=float)
     force = np.asarray(force, dtype=float)
-    if sine is None:
-        sine = fit_sine(time, displacement, dominant_frequency(time, displacement), float(time[0]))
+    if not (np.isfinite(weight) and weight > 0):
+        raise InputError(f"{name}: weight {weight!r} must be a positive number")
+    if sine is None or keep is None:
+        analysis = analyse_cycles(time, displacement, discard_cycles, name)
+        sine, keep = analysis.sine, analysis.kept_range
     if not sine.amplitude > 0 or sine.residual > 0.1:
         raise InputError(f"{name}: displacement is not a sine (rms deviation {100 * sine.residual:.0f} % "
                          "of the amplitude, above 10 %)")
-    cycle_position = sine.phase_at(time) / (2 * np.pi)
-    if keep is None:
-        keep = _whole_cycles(time, cycle_position, sine.frequency, discard_cycles, name)
-    mask = np.zeros(time.size, dtype=bool)
-    mask[keep] = True
-    cycles = int(round((cycle_position[mask][-1] - cycle_position[mask][0]) + sine.frequency * np.median(np.diff(time))))
-    if mask.sum() < 20 * max(cycles, 1):
-        raise InputError(f"{name}: too few samples per cycle ({mask.sum() / max(cycles, 1):.0f}; need 20)")
+    cycle_position = sine.phase_at(time[keep]) / (2 * np.pi)
+    cycles = int(round(cycle_position[-1] - cycle_position[0] + sine.frequency * float(np.median(np.diff(time)))))
+    if not np.max(np.abs(force[keep])) > 0:
+        raise InputError(f"{name}: the force is zero in every kept sample (is the force column right?)")
     sha = file_sha256(source) if source and Path(source).is_file() else ""
-    return SineLoop(name=name, amplitude=sine.amplitude, frequency=sine.frequency, phase=cycle_position[mask] % 1.0,
-                    force=force[mask], displacement=displacement[mask] - sine.offset, cycles_used=cycles,
+    return SineLoop(name=name, amplitude=sine.amplitude, frequency=sine.frequency, phase=cycle_position % 1.0,
+                    force=force[keep], displacement=displacement[keep] - sine.offset, cycles_used=cycles,
                     source=str(source), sha256=sha, weight=weight)
-
-
-def _whole_cycles(time, cycle_position, frequency, discard_cycles: int, name: str) -> slice:
-    """Samples of the whole cycles after the start-up ones. A record that starts within 5 % of a
-    cycle counts that cycle as whole; so does one that ends within two samples of a cycle end."""
-    step = frequency * float(np.median(np.diff(time)))  # cycles per sample
-    start = np.floor(cycle_position[0] + 0.05) + discard_cycles
-    whole = int(np.floor(cycle_position[-1] - start + 2 * step))
-    if whole < 1:
-        raise InputError(f"{name}: fewer than {discard_cycles + 1} whole cycles "
-                         f"({cycle_position[-1] - cycle_position[0]:.2f} found at {frequency:.3g} Hz)")
-    first = int(np.searchsorted(cycle_position, start))
-    last = int(np.searchsorted(cycle_position, start + whole))
-    return slice(first, last)
 
 
 def loops_from_measurements(measurements, weights=None) -> list[SineLoop]:
     """Sine loops of rig measurements (objects with ``time, displacement, force, source``)."""
     weights = [1.0] * len(measurements) if weights is None else weights
-    return [prepare_sine_loop(m.time, m.displacement, m.force, name=Path(m.source).name or f"test {i + 1}",
-                              source=m.source, weight=w, sine=m.cycles.sine, keep=m.cycles.kept_range)
-            for i, (m, w) in enumerate(zip(measurements, weights))]
+    names = _test_names([m.source for m in measurements])
+    return [prepare_sine_loop(m.time, m.displacement, m.force, name=name, source=m.source, weight=w,
+                              sine=m.cycles.sine, keep=m.cycles.kept_range)
+            for m, w, name in zip(measurements, weights, names)]
+
+
+def _test_names(sources: list[str]) -> list[str]:
+    """Short unique test names: file names, with as many parent folders as it takes to tell them apart."""
+    paths = [Path(s) if s else Path(f"test {i + 1}") for i, s in enumerate(sources)]
+    depth = 1
+    while True:
+        names = ["/".join(p.parts[-depth:]) for p in paths]
+        if len(set(names)) == len(names) or depth >= max(len(p.parts) for p in paths):
+            return names
+        depth += 1

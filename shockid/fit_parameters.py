@@ -71,17 +71,33 @@ class FreeParameter:
         """Standard error of the physical value from that of theta (linearised)."""
         return abs(self.value(theta)) * theta_stderr if self.log else self.scale * theta_stderr
 
+    @property
+    def natural_scale(self) -> float:
+        """d(natural coordinate)/d(theta): log(value) for log parameters, the value otherwise."""
+        return 1.0 if self.log else self.scale
+
+    def transform(self) -> tuple:
+        """What the symbolic model needs of this parameter (not its start value, which comes in the
+        parameter vector): used as the key of cached integrators."""
+        return (self.entries, self.log, self.scale)
+
 
 def resolve_free(parameters, names, per_test=()) -> list[FreeParameter]:
-    """Resolve free-parameter names against a parameter set (its values are the references)."""
+    """Resolve free-parameter names against a parameter set (its values are the references).
+
+    The load-cell offset ``rig.force_offset``, when free, is placed last.
+    """
     flat = flatten(parameters)
     specs = field_specs(parameters)
     index = {name: i for i, name in enumerate(flat)}
+    duplicates = sorted({n for n in names if list(names).count(n) > 1})
+    if duplicates:
+        raise ParameterError(f"free parameter '{duplicates[0]}' is named twice")
     unknown_per_test = set(per_test) - set(names)
     if unknown_per_test:
         raise ParameterError(f"per-test parameter {sorted(unknown_per_test)[0]} is not among the free parameters")
     free = []
-    for name in names:
+    for name in sorted(names, key=lambda n: n == FORCE_OFFSET):
         if name == FORCE_OFFSET:
             free.append(FreeParameter(name, (), 0.0, False, 10.0, -1e4, 1e4, "N", name in per_test))
             continue
@@ -89,8 +105,8 @@ def resolve_free(parameters, names, per_test=()) -> list[FreeParameter]:
             spec, value = specs[name], flat[name]
             if spec.log and value <= 0:
                 raise ParameterError(f"{name} = {value:g} {spec.unit}: a parameter fitted in log space needs a "
-                                     "positive initial value (set one with --init or --fix)")
-            scale = abs(value) if value != 0 else (spec.upper - spec.lower) / 100
+                                     "positive initial value (set one with --init)")
+            scale = max(abs(value), (spec.upper - spec.lower) / 100)
             free.append(FreeParameter(name, (index[name],), value, spec.log, scale, spec.lower, spec.upper,
                                       spec.unit, name in per_test))
             continue
@@ -103,20 +119,27 @@ def resolve_free(parameters, names, per_test=()) -> list[FreeParameter]:
         lower = max(entry_spec.lower / v for v in values)
         upper = min(entry_spec.upper / v for v in values)
         free.append(FreeParameter(name, entries, 1.0, True, 1.0, lower, upper, "1", name in per_test, True))
-    if len({f.name for f in free}) != len(free):
-        raise ParameterError("a free parameter is named twice")
+    claimed: dict[int, str] = {}
+    for f in free:
+        for i in f.entries:
+            if i in claimed:
+                raise ParameterError(f"free parameters '{claimed[i]}' and '{f.name}' overlap: free the whole "
+                                     "tuple or single entries, not both")
+            claimed[i] = f.name
     return free
 
 
 def apply_free(base_vector, free: list[FreeParameter], theta):
-    """The flat parameter vector with the free entries set from ``theta`` (list of numbers or symbols).
+    """The flat parameter vector with the free entries moved by ``theta`` (numbers or symbols).
 
-    Scalar entries are replaced by their value; tuple entries are multiplied by their factor;
-    the force offset (no entries) leaves the vector alone.
+    The start values come from ``base_vector`` itself: a log entry becomes ``start * exp(theta)``
+    (a tuple factor multiplies every entry), a linear one ``start + scale * theta``; the force
+    offset (no entries) leaves the vector alone.
     """
+    from .physics.smooth import exp
+
     entries = [base_vector[i] for i in range(base_vector.shape[0])]
     for f, t in zip(free, theta):
-        value = f.value(t)
         for i in f.entries:
-            entries[i] = entries[i] * value if f.is_scale else value
+            entries[i] = entries[i] * exp(t) if f.log else entries[i] + f.scale * t
     return entries

@@ -18,15 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .damper_params import DamperParameters
-from .errors import InputError, ShockidError
+from .errors import InputError, IntegratorError, ParameterError, ShockidError
 from .fit_data import SineLoop
-from .fit_parameters import DEFAULT_FREE, FORCE_OFFSET, FreeParameter, apply_free, resolve_free
+from .fit_parameters import DEFAULT_FREE, FreeParameter, apply_free, resolve_free
 from .fit_sensitivity import loop_sensitivity
 from .params import flatten, with_values
-from .simulate import SolverSettings, _structure_template, call_quietly
+from .simulate import DamperRig, SolverSettings, _structure_template, call_quietly
 
 SOLVERS = ("trf", "ipopt")
-FAILURE_RESIDUAL = 10.0  # scaled residual per point when the integrator fails (10 x max force)
+FAILURE_RESIDUAL = 10.0  # residual of every sample when the integrator fails: far above any fit's
 
 
 @dataclass
@@ -44,15 +44,29 @@ class FitProblem:
     def __post_init__(self) -> None:
         if not self.loops:
             raise InputError("a fit needs at least one test")
+        names = [loop.name for loop in self.loops]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise InputError(f"two tests are both named '{repeated[0]}': every test needs its own name")
+        _check_free_and_fixed(self.free, self.fixed)
         self.start = with_values(self.initial, self.fixed)
         self.free_parameters = tuple(resolve_free(self.start, self.free, self.per_test))
+        if not self.free_parameters:
+            raise InputError("no free parameters: name some with --free NAME,... (or free=...)")
         self.damper_free = tuple(f for f in self.free_parameters if f.entries)
-        if any(f.entries for f in self.free_parameters[len(self.damper_free):]):
-            raise InputError(f"{FORCE_OFFSET} must come last in the free parameters")
-        self.names = tuple(flatten(self.start))
-        self.base = np.array(list(flatten(self.start).values()))
+        flat = flatten(self.start)
+        self.names, self.base = tuple(flat), np.array(list(flat.values()))
         self.template = _structure_template(self.start)
+        rig = DamperRig(self.start, self.settings)
+        for loop in self.loops:
+            try:
+                rig.check_stroke(-loop.amplitude, loop.amplitude)
+            except InputError as err:
+                raise InputError(f"{loop.name}: {err}") from None
+        transforms = tuple(f.transform() for f in self.damper_free)
         self._grids = [loop.model_grid() for loop in self.loops]
+        self._models = [loop_sensitivity(self.names, self.template, transforms, grid, self.discard_cycles,
+                                         self.settings) for grid, _ in self._grids]
         self._layout = self._theta_layout()
 
     def _theta_layout(self) -> np.ndarray:
@@ -87,17 +101,6 @@ class FitProblem:
         bounds = np.array([self.theta_parameter(k).theta_bounds() for k in range(self.theta_size)])
         return bounds[:, 0], bounds[:, 1]
 
-    def theta_of(self, parameters: DamperParameters) -> np.ndarray:
-        """Scaled variables that reproduce ``parameters`` (shared values only)."""
-        flat = flatten(parameters)
-        names = list(flat)
-        theta = np.zeros(self.theta_size)
-        for k in range(self.theta_size):
-            f = self.theta_parameter(k)
-            value = flat[names[f.entries[0]]] / (self.base[f.entries[0]] if f.is_scale else 1.0)
-            theta[k] = f.theta(value)
-        return theta
-
     # --- model evaluation -------------------------------------------------------------------
     def model_forces(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per test: model force at each kept sample [N] (plus the load-cell offset, if free) and its
@@ -105,14 +108,12 @@ class FitProblem:
         out = []
         nd = len(self.damper_free)
         offsets = self.force_offsets(theta)
-        for i, (grid, inverse) in enumerate(self._grids):
-            loop = loop_sensitivity(self.names, self.template, self.damper_free, grid,
-                                    self.discard_cycles, self.settings)
-            force, jac = call_quietly(loop.evaluate, theta[self._layout[i, :nd]], self.base,
+        for i, ((_, inverse), model) in enumerate(zip(self._grids, self._models)):
+            force, jac = call_quietly(model.evaluate, theta[self._layout[i, :nd]], self.base,
                                       self.loops[i].amplitude, self.loops[i].frequency)
             force, jac = np.asarray(force).ravel()[inverse] + offsets[i], np.asarray(jac)[inverse]
             full = np.zeros((force.size, self.theta_size))
-            np.add.at(full.T, self._layout[i, :nd], jac.T)
+            full[:, self._layout[i, :nd]] = jac
             if nd < len(self.free_parameters):
                 full[:, self._layout[i, nd]] += self.free_parameters[nd].scale
             out.append((force, full))
@@ -149,10 +150,26 @@ def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
         flat = flatten(params)
         names, base, template = tuple(flat), np.array(list(flat.values())), _structure_template(params)
         grid, inverse = loop.model_grid()
+        DamperRig(params, settings).check_stroke(-loop.amplitude, loop.amplitude)
         model = loop_sensitivity(names, template, (), grid, discard_cycles, settings)
-        force, _ = model.evaluate(np.zeros(0), base, loop.amplitude, loop.frequency)
+        try:
+            force, _ = call_quietly(model.evaluate, np.zeros(0), base, loop.amplitude, loop.frequency)
+        except RuntimeError as err:
+            raise IntegratorError(f"{loop.name}: {settings.method.upper()} failed on this test: "
+                                  f"{str(err).strip().splitlines()[-1]}") from None
         forces.append(np.asarray(force).ravel()[inverse])
     return forces
+
+
+def _check_free_and_fixed(free, fixed) -> None:
+    """A parameter cannot be both fixed and free (a tuple and its entries count as one)."""
+    def base(name: str) -> str:
+        return name.split("[")[0]
+
+    clash = sorted({base(n) for n in fixed} & {base(n) for n in free})
+    if clash:
+        raise ParameterError(f"{clash[0]} is both fixed and free: leave it out of the free parameters "
+                             "(or do not fix it)")
 
 
 class _Objective:
@@ -204,7 +221,7 @@ def _solve_trf(objective: _Objective, theta0, lower, upper, max_iterations: int)
     sol = least_squares(objective.residual, theta0, jac=objective.jacobian, bounds=(lower, upper),
                         method="trf", x_scale="jac", ftol=1e-12, xtol=1e-10, gtol=1e-10,
                         max_nfev=max_iterations)
-    return sol.x, sol.success and sol.status > 0, int(sol.nfev), sol.message
+    return sol.x, sol.status > 0, int(sol.njev), sol.message
 
 
 def _gauss_newton_callbacks(objective: _Objective, n: int):
@@ -281,19 +298,22 @@ def _strictly_inside(theta, lower, upper, margin: float = 1e-3):
 
 def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = None, multistart: int = 0,
         seed: int = 0, max_iterations: int = 100, progress=None):
-    """Fit ``problem`` by least squares (see the module docstring); ``multistart`` extra starts drawn (seeded) within +-30 % of the start;
+    """Fit ``problem`` by least squares (see the module docstring). ``multistart`` extra starts are
+    drawn (seeded) within +-0.3 of the start in the scaled variables (+-30 % in log space);
     ``progress(evaluation, cost)`` is called after each model evaluation."""
     from .fit_result import FitResult
 
     if method not in SOLVERS:
         raise InputError(f"unknown fit method '{method}' (choose {' or '.join(SOLVERS)})")
+    if multistart < 0:
+        raise InputError(f"multistart = {multistart}: the number of extra starts cannot be negative")
     lower, upper = problem.theta_bounds()
     start = np.zeros(problem.theta_size) if theta0 is None else np.asarray(theta0, dtype=float)
     start = _strictly_inside(start, lower, upper)
     starts = [start]
     rng = np.random.default_rng(seed)
     for _ in range(multistart):
-        starts.append(np.clip(start + rng.uniform(-0.3, 0.3, start.size), lower, upper))
+        starts.append(_strictly_inside(start + rng.uniform(-0.3, 0.3, start.size), lower, upper))
     solve = _solve_trf if method == "trf" else _solve_ipopt
     objective = _Objective(problem, progress)
     t0 = time.perf_counter()

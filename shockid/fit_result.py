@@ -1,7 +1,9 @@
 """What a fit returns: estimates with standard errors, correlations, identifiability, per-test errors.
 
-Standard errors come from the linearised covariance ``s^2 (J^T J)^-1`` in the scaled variables,
-with ``s^2 = RSS / (m - n)`` the residual variance, mapped to physical units by the delta method.
+Standard errors are the square roots of the diagonal of the linearised covariance
+``s^2 (J^T J)^-1`` in the scaled variables, with ``s^2 = RSS / (m - n)`` the residual variance,
+mapped to physical units by the delta method. This assumes one noise level for the weighted
+residuals of every test; tests of very different force levels or sample counts share it.
 """
 
 from __future__ import annotations
@@ -11,9 +13,29 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .damper_params import DamperParameters
+from .errors import IntegratorError
 
 CORRELATION_WARNING = 0.95
 CONDITION_WARNING = 1e8
+SINGULAR_TOLERANCE = 1e-10  # singular values of J below this share of the largest are taken as zero
+
+
+def _covariance(J: np.ndarray, rss: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Covariance ``s^2 (J^T J)^-1`` of theta from the SVD of J, standard errors, condition of J.
+
+    Directions of (numerically) zero singular value are left out of the covariance, and every
+    parameter that loads on one gets an infinite standard error: the data do not determine it.
+    """
+    m, n = J.shape
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros(0), 1.0
+    _, singular, vt = np.linalg.svd(J, full_matrices=False)
+    condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
+    kept = singular > SINGULAR_TOLERANCE * singular[0] if singular[0] > 0 else np.zeros(n, dtype=bool)
+    covariance = rss / max(m - n, 1) * (vt[kept].T / singular[kept] ** 2) @ vt[kept]
+    stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    stderr[np.any(np.abs(vt[~kept]) > 1e-3, axis=0)] = np.inf
+    return covariance, stderr, condition
 
 
 @dataclass(frozen=True)
@@ -33,8 +55,8 @@ class Estimate:
 
 
 @dataclass(frozen=True)
-class TestError:
-    """How well the fitted model reproduces one test (averaged loop at the phase grid)."""
+class LoopErrors:
+    """How well the model reproduces one test: NRMSE over its samples, peak errors of its binned loop."""
 
     name: str
     file: str
@@ -55,7 +77,7 @@ class TestError:
                 "peak_error_rebound_pct": self.peak_error_rebound_pct}
 
 
-def test_errors(loop, model_force) -> TestError:
+def loop_errors(loop, model_force) -> LoopErrors:
     """NRMSE (RMS force error over the samples / max |measured|) and peak-force errors [%].
 
     Peaks are taken from the phase-binned averages of the loop, so that noise does not bias them.
@@ -67,7 +89,7 @@ def test_errors(loop, model_force) -> TestError:
     def peak_error(model_peak, measured_peak):
         return float(100 * (model_peak - measured_peak) / abs(measured_peak)) if measured_peak else float("nan")
 
-    return TestError(
+    return LoopErrors(
         name=loop.name, file=loop.source, nrmse=nrmse,
         peak_error_compression_pct=peak_error(np.nanmax(model_avg), np.nanmax(measured_avg)),
         peak_error_rebound_pct=peak_error(-np.nanmin(model_avg), -np.nanmin(measured_avg)),
@@ -79,14 +101,14 @@ def test_errors(loop, model_force) -> TestError:
 
 @dataclass
 class FitResult:
-    """Outcome of :func:`shockid.fit.fit` (see the module docstring for the statistics)."""
+    """Outcome of :func:`shockid.fit_problem.fit` (see the module docstring for the statistics)."""
 
     estimates: dict[str, Estimate]
     theta: np.ndarray
     theta_names: list[str]
     covariance: np.ndarray  # of theta
     correlation: np.ndarray
-    tests: list[TestError]
+    tests: list[LoopErrors]
     parameters: DamperParameters  # identified set (per-test values as for the first test)
     converged: bool
     message: str
@@ -107,17 +129,10 @@ class FitResult:
     @classmethod
     def from_solution(cls, problem, objective, theta, converged, iterations, message, wall, method):
         r, J = objective.evaluate(theta)
-        m, n = J.shape
-        rss = float(r @ r)
-        dof = max(m - n, 1)
-        jtj = J.T @ J
-        singular = np.linalg.svd(J, compute_uv=False) if n else np.zeros(0)
-        condition = float(singular[0] / singular[-1]) if n and singular[-1] > 0 else float("inf")
-        covariance = rss / dof * np.linalg.pinv(jtj) if n else np.zeros((0, 0))
-        theta_stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
+        n = J.shape[1]
+        covariance, theta_stderr, condition = _covariance(J, float(r @ r))
         with np.errstate(invalid="ignore", divide="ignore"):
-            correlation = covariance / np.outer(theta_stderr, theta_stderr)
-        correlation = np.nan_to_num(correlation)
+            correlation = np.nan_to_num(covariance / np.outer(theta_stderr, theta_stderr), posinf=0.0, neginf=0.0)
         names = problem.theta_names()
         lower, upper = problem.theta_bounds()
         warnings = []
@@ -145,9 +160,13 @@ class FitResult:
 
         identified = problem.parameters_at(theta)
         per_test = [problem.parameters_at(theta, i) for i in range(len(problem.loops))]
-        forces = loop_forces(per_test, problem.loops, problem.settings, problem.discard_cycles)
+        try:
+            forces = loop_forces(per_test, problem.loops, problem.settings, problem.discard_cycles)
+        except IntegratorError as err:
+            warnings.append(f"the model at the final parameters could not be simulated: {err}")
+            forces = [np.full(loop.samples, np.nan) for loop in problem.loops]
         offsets = problem.force_offsets(theta)
-        tests = [test_errors(loop, force + offset) for loop, force, offset in zip(problem.loops, forces, offsets)]
+        tests = [loop_errors(loop, force + offset) for loop, force, offset in zip(problem.loops, forces, offsets)]
         return cls(
             estimates=estimates, theta=np.asarray(theta), theta_names=names, covariance=covariance,
             correlation=correlation, tests=tests, parameters=identified,

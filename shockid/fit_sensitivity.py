@@ -10,12 +10,21 @@ seeds every entry of the full parameter vector.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from .fit_parameters import FreeParameter, apply_free
+from .fit_parameters import apply_free
 from .simulate import SolverSettings, _rig
+
+
+class Transform(NamedTuple):
+    """How one free parameter moves the flat vector (:meth:`FreeParameter.transform`)."""
+
+    entries: tuple[int, ...]
+    log: bool
+    scale: float
 
 
 class LoopSensitivity:
@@ -25,14 +34,15 @@ class LoopSensitivity:
     simulated first and dropped; the kept cycle is sampled at the given ``phases`` (sorted, in [0, 1)).
     """
 
-    def __init__(self, names, template, free: tuple[FreeParameter, ...], phases: tuple[float, ...],
+    def __init__(self, names, template, transforms: tuple[tuple, ...], phases: tuple[float, ...],
                  discard_cycles: int, settings: SolverSettings):
         rig = _rig(names, template)
+        free = [Transform(*t) for t in transforms]
         n = len(free)
         theta = ca.SX.sym("theta", n)
         base = ca.SX.sym("base", len(names))
         amplitude, frequency, tau = ca.SX.sym("amplitude"), ca.SX.sym("frequency"), ca.SX.sym("tau")
-        p = ca.vertcat(*apply_free(base, list(free), [theta[i] for i in range(n)]))
+        p = ca.vertcat(*apply_free(base, free, [theta[i] for i in range(n)]))
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
         ode = ca.substitute(ca.substitute(rig.zdot, rig.v, velocity), rig.p, p) / frequency
         sens = ca.SX.sym("S", rig.z.shape[0], n)
@@ -70,6 +80,7 @@ class LoopSensitivity:
 
 
 @lru_cache(maxsize=64)
-def loop_sensitivity(names, template, free, phases, discard_cycles, settings) -> LoopSensitivity:
-    """Cached :class:`LoopSensitivity` (built once per structure, free set, phase grid and tolerances)."""
-    return LoopSensitivity(names, template, free, phases, discard_cycles, settings)
+def loop_sensitivity(names, template, transforms, phases, discard_cycles, settings) -> LoopSensitivity:
+    """Cached :class:`LoopSensitivity` (built once per structure, free set, phase grid and tolerances;
+    parameter values, start values included, are inputs)."""
+    return LoopSensitivity(names, template, transforms, phases, discard_cycles, settings)

@@ -16,7 +16,7 @@ import numpy as np
 from ._version import __version__
 from .damper_params import DamperParameters
 from .errors import InputError
-from .io_utils import atomic_write_text
+from .io_utils import atomic_write_text, json_safe
 from .params import from_dict, iter_fields, to_dict
 from .simulate import DamperRig, SolverSettings
 
@@ -36,13 +36,17 @@ class IdentifiedModel:
     fit: dict = field(default_factory=dict)
     inputs: list[dict] = field(default_factory=list)
     settings: SolverSettings = field(default_factory=SolverSettings)
+    force_offset: float = 0.0  # N, the rig's fitted load-cell offset (shared), added when predicting its tests
+    discard_cycles: int = 1  # start-up cycles the fit simulated and dropped
 
     @classmethod
     def from_fit(cls, result) -> "IdentifiedModel":
         """The model a :class:`shockid.fit_result.FitResult` identified."""
         problem = result.problem
-        natural = np.array([1.0 if problem.theta_parameter(k).log else problem.theta_parameter(k).scale
-                            for k in range(problem.theta_size)])
+        natural = np.array([problem.theta_parameter(k).natural_scale for k in range(problem.theta_size)])
+        from .fit_parameters import FORCE_OFFSET
+
+        offset = result.estimates.get(FORCE_OFFSET)
         return cls(
             parameters=result.parameters,
             free={name: e.as_dict() for name, e in result.estimates.items()},
@@ -52,7 +56,8 @@ class IdentifiedModel:
                  "free": list(result.free), "per_test": list(result.per_test), "warnings": result.warnings,
                  "tests": [t.as_dict() for t in result.tests]},
             inputs=[{"file": loop.source or loop.name, "sha256": loop.sha256} for loop in problem.loops],
-            settings=problem.settings,
+            settings=problem.settings, force_offset=offset.value if offset else 0.0,
+            discard_cycles=problem.discard_cycles,
         )
 
     # --- file -------------------------------------------------------------------------------
@@ -61,12 +66,17 @@ class IdentifiedModel:
         for path, value, f in iter_fields(self.parameters):
             entry = {"value": list(value) if isinstance(value, tuple) else value, "unit": f.metadata["unit"]}
             if path in self.free:
-                entry["stderr"] = self.free[path]["stderr"]
+                stderr = self.free[path]["stderr"]
+                # a tuple fitted as one factor: the factor's relative error applies to every entry
+                entry["stderr"] = [stderr / self.free[path]["value"] * v for v in value] \
+                    if isinstance(value, tuple) else stderr
             parameters[path] = entry
         document = {
             "schema": SCHEMA, "schema_version": SCHEMA_VERSION, "shockid_version": __version__,
             "model": {"damper": "twin-tube", "integrator": self.settings.method, "rtol": self.settings.rtol,
-                      "atol": self.settings.atol, "max_steps": self.settings.max_steps},
+                      "atol": self.settings.atol, "max_steps": self.settings.max_steps,
+                      "discard_cycles": self.discard_cycles},
+            "rig": {"force_offset_N": self.force_offset},
             "parameters": parameters,
             "parameter_tree": to_dict(self.parameters),
             "free_parameters": self.free,
@@ -74,7 +84,7 @@ class IdentifiedModel:
             "fit": self.fit,
             "inputs": self.inputs,
         }
-        return json.dumps(document, indent=2) + "\n"
+        return json.dumps(json_safe(document), indent=2, allow_nan=False) + "\n"
 
     def save(self, path: str | Path) -> Path:
         """Write the model as JSON (atomically: a failure leaves any earlier file intact)."""
@@ -94,16 +104,24 @@ class IdentifiedModel:
         if document.get("schema_version") != SCHEMA_VERSION:
             raise InputError(f"{path}: model schema version {document.get('schema_version')} is not "
                              f"supported (this shockid reads version {SCHEMA_VERSION})")
-        model = document.get("model", {})
-        settings = SolverSettings(method=model.get("integrator", "cvodes"), rtol=model.get("rtol", 1e-6),
-                                  atol=model.get("atol", 1e-8), max_steps=model.get("max_steps", 20000))
-        theta = document.get("theta", {})
+        try:
+            return cls._from_document(document)
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise InputError(f"{path}: damaged model file ({type(err).__name__}: {err})") from None
+
+    @classmethod
+    def _from_document(cls, document: dict) -> "IdentifiedModel":
+        model = document["model"]
+        settings = SolverSettings(method=model["integrator"], rtol=model["rtol"], atol=model["atol"],
+                                  max_steps=model["max_steps"])
+        names = list(document["theta"]["names"])
+        covariance = np.asarray(document["theta"]["covariance"], dtype=float).reshape(len(names), len(names))
         return cls(
             parameters=from_dict(DamperParameters, document["parameter_tree"]),
-            free=document.get("free_parameters", {}), theta_names=list(theta.get("names", [])),
-            theta_covariance=np.asarray(theta.get("covariance", []), dtype=float).reshape(
-                len(theta.get("names", [])), -1),
+            free=document.get("free_parameters", {}), theta_names=names, theta_covariance=covariance,
             fit=document.get("fit", {}), inputs=document.get("inputs", []), settings=settings,
+            force_offset=float(document.get("rig", {}).get("force_offset_N", 0.0)),
+            discard_cycles=int(model.get("discard_cycles", 1)),
         )
 
     # --- simulation API ---------------------------------------------------------------------
@@ -130,24 +148,25 @@ class IdentifiedModel:
         """Predicted force over one cycle and its linearised standard deviation from the fit covariance.
 
         Returns ``(phase [cycles], force [N], force_stderr [N])``; only the shared fitted
-        parameters contribute (per-test ones are set to the first test's values).
+        parameters contribute (per-test ones are set to the first test's values). The force is the
+        damper's (without the rig's load-cell offset).
         """
-        from .fit_parameters import resolve_free
+        from .fit_parameters import FORCE_OFFSET, resolve_free
         from .fit_sensitivity import loop_sensitivity
         from .params import flatten
-        from .simulate import _structure_template
-
-        from .fit_parameters import FORCE_OFFSET
+        from .simulate import _structure_template, call_quietly
 
         shared = [n for n in self.theta_names if "@" not in n and n != FORCE_OFFSET]
-        free = tuple(resolve_free(self.parameters, shared))
+        free = resolve_free(self.parameters, shared)
         flat = flatten(self.parameters)
         phases = tuple(float(k) / points for k in range(points))
-        sens = loop_sensitivity(tuple(flat), _structure_template(self.parameters), free, phases, 1, self.settings)
-        force, jac = sens.evaluate(np.zeros(len(free)), np.array(list(flat.values())), amplitude, frequency)
+        sens = loop_sensitivity(tuple(flat), _structure_template(self.parameters),
+                                tuple(f.transform() for f in free), phases, self.discard_cycles, self.settings)
+        force, jac = call_quietly(sens.evaluate, np.zeros(len(free)), np.array(list(flat.values())),
+                                  amplitude, frequency)
         index = [self.theta_names.index(n) for n in shared]
         covariance = self.theta_covariance[np.ix_(index, index)]
-        jac = np.asarray(jac) / np.array([1.0 if f.log else f.scale for f in free])  # per natural unit
+        jac = np.asarray(jac) / np.array([f.natural_scale for f in free])  # per natural unit
         stderr = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", jac, covariance, jac), 0, None))
         return np.array(phases), np.asarray(force).ravel(), stderr
 

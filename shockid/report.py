@@ -67,9 +67,13 @@ def write_report(result, out: Path, title: str = "shockid fit report") -> list[P
     """Write plots, ``report.md`` and ``report.html`` for a fit into ``out``; returns the files."""
     out = Path(out)
     plots = [plot_test(t, out / f"loop_{i + 1:02d}.png") for i, t in enumerate(result.tests)]
+    for stale in set(out.glob("loop_[0-9][0-9].png")) - set(plots):  # from an earlier fit of more tests
+        stale.unlink()
     plots.append(_plot_residuals(result.tests, out / "residuals.png"))
     if len(result.theta_names) > 1:
         plots.append(_plot_correlation(result.theta_names, result.correlation, out / "correlation.png"))
+    else:
+        (out / "correlation.png").unlink(missing_ok=True)
     sections = _sections(result)
     markdown = f"# {title}\n\n" + "\n".join(_markdown(s) for s in sections)
     markdown += "\n## Plots\n\n" + "\n".join(f"![{p.stem}]({p.name})\n" for p in plots)
@@ -85,14 +89,16 @@ def _sections(result) -> list[tuple[str, str, list[list[str]] | None]]:
                f"{result.iterations} iterations, {result.evaluations} model evaluations, "
                f"{result.wall_time_s:.1f} s. Free parameters: {', '.join(f'`{n}`' for n in result.free)}"
                + (f"; per test: {', '.join(result.per_test)}" if result.per_test else "") + ". "
-               "Standard errors from s^2 (J^T J)^-1; stack and port-area factors are ratios to the start.")
+               "Standard errors: square roots of the diagonal of s^2 (J^T J)^-1 (infinite: not determined by "
+               "the tests); stack and port-area factors are ratios to the start.")
     parameters = [["parameter", "value", "stderr", "unit", "initial", "lower", "upper"]] + [
         [name, _fmt(e.value), _fmt(e.stderr), e.unit, _fmt(e.initial), _fmt(e.lower), _fmt(e.upper)]
         for name, e in result.estimates.items()]
-    tests = [["test", "amplitude [mm]", "frequency [Hz]", "NRMSE [%]", "peak error compression [%]",
+    tests = [["test", "amplitude [mm]", "frequency [Hz]", "cycles", "NRMSE [%]", "peak error compression [%]",
               "peak error rebound [%]"]] + [
-        [t.name, f"{t.amplitude * 1e3:.2f}", f"{t.frequency:.3f}", f"{100 * t.nrmse:.3f}",
-         f"{t.peak_error_compression_pct:+.2f}", f"{t.peak_error_rebound_pct:+.2f}"] for t in result.tests]
+        [t.name, f"{t.amplitude * 1e3:.2f}", f"{t.frequency:.3f}", str(loop.cycles_used), f"{100 * t.nrmse:.3f}",
+         f"{t.peak_error_compression_pct:+.2f}", f"{t.peak_error_rebound_pct:+.2f}"]
+        for t, loop in zip(result.tests, problem.loops)]
     correlation = [[""] + result.theta_names] + [
         [name] + [f"{c:+.2f}" for c in row] for name, row in zip(result.theta_names, result.correlation)]
     inputs = [["file", "sha256"]] + [[loop.source or loop.name, loop.sha256 or "-"] for loop in problem.loops]

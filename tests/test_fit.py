@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from shockid.damper_params import default_damper
-from shockid.errors import ParameterError
+from shockid.errors import InputError, ParameterError
 from shockid.fit_problem import FitProblem, fit, loop_forces
 from shockid.fit_data import prepare_sine_loop
 from shockid.model_file import IdentifiedModel, load_model
@@ -100,16 +100,16 @@ def test_with_one_percent_noise_the_truth_lies_within_three_standard_errors():
         stderr = _relative_stderr(result, name) * abs(fitted[name])
         assert abs(fitted[name] - value) < 3 * stderr, (name, fitted[name], value, stderr)
         assert stderr < 0.1 * abs(value), name  # identifiable: well below 10 %
-    noise_nrmse = np.mean([0.01 for _ in loops])
-    assert np.mean([t.nrmse for t in result.tests]) == pytest.approx(noise_nrmse, rel=0.15)
+    assert np.mean([t.nrmse for t in result.tests]) == pytest.approx(0.01, rel=0.15)  # the noise level
 
 
 def test_discharge_coefficient_with_the_bleed_areas_is_flagged_as_not_identifiable():
-    """At low speed the discs stay shut: flow depends on cd x bleed area only, so the pair is degenerate."""
+    """At low speed the discs stay shut: the flow depends on cd x (every bleed area) only."""
     truth = _truth()
     loops = _loops(truth, tests=((0.005, 1.0), (0.005, 2.0)))
-    result = fit(FitProblem(loops, initial=truth, free=("cd", "rebound_valve.bleed_area",
-                                                          "compression_valve.bleed_area")))
+    free = ("cd", "rebound_valve.bleed_area", "compression_valve.bleed_area", "bypass_valve.bleed_area")
+    start = with_values(truth, {"cd": 0.75, "rebound_valve.bleed_area": 2.7e-7})
+    result = fit(FitProblem(loops, initial=start, free=free))
     assert any("cd and rebound_valve.bleed_area are correlated" in w for w in result.warnings), result.warnings
 
 
@@ -178,3 +178,45 @@ def test_prediction_band_is_the_linear_propagation_of_the_fit_covariance(exact_f
     shifted = rig.sine(0.05, 2.0, cycles=1, points_per_cycle=50).force[:50]
     np.testing.assert_allclose(force, model.simulate_sine(0.05, 2.0).force[::4][:50], rtol=1e-4, atol=0.5)
     np.testing.assert_allclose(band, np.abs(shifted - force), rtol=0.05, atol=0.05)
+
+
+def test_a_parameter_cannot_be_both_fixed_and_free():
+    loops = _loops(_truth(), tests=((0.05, 2.0),))
+    with pytest.raises(ParameterError, match="gas.charge_pressure is both fixed and free"):
+        FitProblem(loops, free=("gas.charge_pressure",), fixed={"gas.charge_pressure": 3e5})
+    with pytest.raises(ParameterError, match="overlap"):
+        FitProblem(loops, free=("rebound_valve.stack", "rebound_valve.stack[0]"))
+
+
+def test_inputs_that_cannot_be_fitted_are_named():
+    truth = _truth()
+    loops = _loops(truth, tests=((0.05, 2.0),))
+    with pytest.raises(InputError, match="no free parameters"):
+        FitProblem(loops, free=())
+    with pytest.raises(InputError, match="both named"):
+        FitProblem(loops + loops, free=("cd",))
+    r = DamperRig(truth).sine(0.05, 2.0, cycles=2, discard_cycles=0)
+    with pytest.raises(InputError, match="force is zero"):
+        prepare_sine_loop(r.time, r.displacement, 0 * r.force, name="dead load cell")
+    with pytest.raises(InputError, match="travel"):
+        FitProblem(_loops(truth, tests=((0.05, 2.0),)), initial=with_values(truth, {"geometry.compression_volume": 2e-5}),
+                   free=("cd",))
+
+
+def test_a_damaged_model_file_is_an_error_naming_it(exact_fit, tmp_path):
+    path = IdentifiedModel.from_fit(exact_fit[2]).save(tmp_path / "model.json")
+    document = json.loads(path.read_text())
+    del document["parameter_tree"]
+    path.write_text(json.dumps(document))
+    with pytest.raises(InputError, match="model.json: damaged model file"):
+        load_model(path)
+    bare = IdentifiedModel(default_damper()).save(tmp_path / "bare.json")
+    assert load_model(bare).parameters == default_damper()
+
+
+def test_stack_factor_stderr_is_written_per_shim_in_metres(exact_fit, tmp_path):
+    result = exact_fit[2]
+    document = json.loads(IdentifiedModel.from_fit(result).to_json())
+    entry = document["parameters"]["rebound_valve.stack"]
+    factor = result.estimates["rebound_valve.stack"]
+    assert entry["stderr"] == pytest.approx([factor.stderr / factor.value * t for t in entry["value"]])

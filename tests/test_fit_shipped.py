@@ -73,3 +73,21 @@ def test_fit_of_a_missing_file_is_a_one_line_error(tmp_path, capsys):
 def test_unknown_free_parameter_is_named(capsys):
     assert main(["fit", str(REFERENCE / "sine" / "sine_50mm_2Hz.csv"), "--free", "rebound_valve.shims"]) == 2
     assert "unknown free parameter 'rebound_valve.shims'" in capsys.readouterr().err
+
+
+def test_fixing_a_default_free_parameter_takes_it_out_of_the_fit(tmp_path, capsys):
+    code, summary = _run_json(capsys, "fit", str(REFERENCE / "sine" / "sine_50mm_2Hz.csv"), "--fix",
+                              "gas.charge_pressure=65.27psi", "--free", "rebound_valve.bleed_area",
+                              "--out", str(tmp_path), "--json")
+    assert code == 0 and list(summary["parameters"]) == ["rebound_valve.bleed_area"]
+    model = json.loads((tmp_path / "model.json").read_text())
+    assert model["parameters"]["gas.charge_pressure"]["value"] == pytest.approx(65.27 * 6894.757293168)
+    assert main(["fit", str(REFERENCE / "sine" / "sine_50mm_2Hz.csv"), "--free", ""]) == 2
+    assert "no free parameters" in capsys.readouterr().err
+
+
+def test_json_output_has_no_nan_or_infinity(capsys):
+    from shockid.cli import print_json
+
+    print_json({"stderr": float("inf"), "values": [1.0, float("nan")]})
+    assert json.loads(capsys.readouterr().out) == {"stderr": None, "values": [1.0, None]}
