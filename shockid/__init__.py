@@ -25,18 +25,25 @@ _EXPORTS = {
     "IdentifiedModel": "model_file",
     "load_model": "model_file",
     "write_report": "report",
+    "QuarterCar": "quarter_car",
+    "VehicleParameters": "vehicle_params",
+    "load_vehicle": "vehicle_params",
     "ShockidError": "errors",
     "ParameterError": "errors",
     "InputError": "errors",
     "IntegratorError": "errors",
 }
 
-__all__ = ["__version__", *_EXPORTS]
+_MODULES = ("road",)  # submodules reached as attributes: shockid.road.Bump(...)
+
+__all__ = ["__version__", *_EXPORTS, *_MODULES]
 
 
 def __getattr__(name):
-    if name in _EXPORTS:
-        from importlib import import_module
+    from importlib import import_module
 
+    if name in _EXPORTS:
         return getattr(import_module(f".{_EXPORTS[name]}", __name__), name)
+    if name in _MODULES:
+        return import_module(f".{name}", __name__)
     raise AttributeError(f"module 'shockid' has no attribute '{name}'")

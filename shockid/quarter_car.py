@@ -28,7 +28,7 @@ from .params import flatten
 from .physics.smooth import smooth_max0
 from .quarter_car_result import QuarterCarResult
 from .road import Road
-from .simulate import SolverSettings
+from .simulate import SolverSettings, call_quietly
 from .vehicle_params import GRAVITY, VehicleParameters
 
 VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # x1, v1, x2, v2 in m, m/s: the integrator sees O(1) numbers
@@ -178,7 +178,7 @@ class QuarterCar:
         p = self.parameter_vector(road)
         t0 = _time.perf_counter()
         try:
-            sol = integrator(x0=symbolic.initial(p), p=p)
+            sol = call_quietly(integrator, x0=symbolic.initial(p), p=p)
         except RuntimeError as err:
             reason = str(err).strip().splitlines()[-1]
             raise IntegratorError(f"{self.settings.method.upper()} failed on the quarter car "
