@@ -86,6 +86,9 @@ def analyse_cycles(time: np.ndarray, x: np.ndarray, discard: int = 1, source: st
     The sine is fitted to the whole record first, then twice more to the kept cycles only, so that
     start-up and amplitude ramps do not bias frequency and amplitude.
     """
+    if isinstance(discard, bool) or not isinstance(discard, (int, np.integer)) or discard < 0:
+        raise InputError(f"{source}: discard_cycles (--discard-cycles) = {discard!r}: expected a whole number of "
+                         "start-up cycles, 0 or more")
     t0 = float(time[0])
     sine = fit_sine(time, x, dominant_frequency(time, x), t0)
     duration = float(time[-1] - t0)

@@ -76,6 +76,8 @@ def test_too_few_cycles_samples_and_anti_correlated_force():
     t, x, f = linear_damper_test(cycles=4)
     with pytest.raises(InputError, match="need at least 5 complete cycles"):
         Measurement.from_arrays(t, x, f, discard_cycles=4)
+    with pytest.raises(InputError, match=r"discard_cycles \(--discard-cycles\) = -1"):
+        Measurement.from_arrays(t, x, f, discard_cycles=-1)  # would keep a cycle before the record
     with pytest.raises(InputError, match="samples per cycle"):
         Measurement.from_arrays(t[::30], x[::30], f[::30])
     with pytest.raises(InputError, match="time repeats"):
