@@ -1,9 +1,8 @@
 """What a fit returns: estimates with standard errors, correlations, identifiability, per-test errors.
 
-Standard errors are the square roots of the diagonal of the linearised covariance
-``s^2 (J^T J)^-1`` in the scaled variables, with ``s^2 = RSS / (m - n)`` the residual variance,
-mapped to physical units by the delta method. This assumes one noise level for the weighted
-residuals of every test; tests of very different force levels or sample counts share it.
+Standard errors are the square roots of the diagonal of the linearised covariance of the scaled
+variables, ``s^2 (J^T J)^-1`` generalised to a noise variance per test (see :func:`_covariance`),
+mapped to physical units by the delta method.
 """
 
 from __future__ import annotations
@@ -20,11 +19,16 @@ CONDITION_WARNING = 1e8
 SINGULAR_TOLERANCE = 1e-10  # singular values of J below this share of the largest are taken as zero
 
 
-def _covariance(J: np.ndarray, rss: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Covariance ``s^2 (J^T J)^-1`` of theta from the SVD of J, standard errors, condition of J.
+def _covariance(J: np.ndarray, r: np.ndarray, blocks: list[int]) -> tuple[np.ndarray, np.ndarray, float]:
+    """Covariance of theta, its standard errors and the condition number of J.
 
-    Directions of (numerically) zero singular value are left out of the covariance, and every
-    parameter that loads on one gets an infinite standard error: the data do not determine it.
+    Each test (a block of ``blocks[i]`` residuals) has its own noise variance ``s_i^2``, estimated
+    from its residuals: the weighted residuals of a quiet high-force test and of a noisy low-force
+    one do not share a noise level. The covariance of the least-squares estimate is then the
+    sandwich ``(J^T J)^-1 (sum_i s_i^2 J_i^T J_i) (J^T J)^-1``, which is ``s^2 (J^T J)^-1`` when all
+    tests are alike. ``(J^T J)^-1`` comes from the SVD of J: directions of (numerically) zero
+    singular value are left out, and every parameter loading on one gets an infinite standard
+    error (the data do not determine it).
     """
     m, n = J.shape
     if n == 0:
@@ -32,7 +36,16 @@ def _covariance(J: np.ndarray, rss: float) -> tuple[np.ndarray, np.ndarray, floa
     _, singular, vt = np.linalg.svd(J, full_matrices=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     kept = singular > SINGULAR_TOLERANCE * singular[0] if singular[0] > 0 else np.zeros(n, dtype=bool)
-    covariance = rss / max(m - n, 1) * (vt[kept].T / singular[kept] ** 2) @ vt[kept]
+    inverse = (vt[kept].T / singular[kept] ** 2) @ vt[kept]  # (J^T J)^-1 on the determined directions
+    dof_share = max(1.0 - n / m, 1.0 / m)
+    middle = np.zeros((n, n))
+    start = 0
+    for size in blocks:
+        rows = slice(start, start + size)
+        variance = float(r[rows] @ r[rows]) / (size * dof_share)
+        middle += variance * J[rows].T @ J[rows]
+        start += size
+    covariance = inverse @ middle @ inverse
     stderr = np.sqrt(np.clip(np.diag(covariance), 0, None))
     stderr[np.any(np.abs(vt[~kept]) > 1e-3, axis=0)] = np.inf
     return covariance, stderr, condition
@@ -130,7 +143,7 @@ class FitResult:
     def from_solution(cls, problem, objective, theta, converged, iterations, message, wall, method):
         r, J = objective.evaluate(theta)
         n = J.shape[1]
-        covariance, theta_stderr, condition = _covariance(J, float(r @ r))
+        covariance, theta_stderr, condition = _covariance(J, r, [loop.samples for loop in problem.loops])
         with np.errstate(invalid="ignore", divide="ignore"):
             correlation = np.nan_to_num(covariance / np.outer(theta_stderr, theta_stderr), posinf=0.0, neginf=0.0)
         names = problem.theta_names()

@@ -89,8 +89,9 @@ def _sections(result) -> list[tuple[str, str, list[list[str]] | None]]:
                f"{result.iterations} iterations, {result.evaluations} model evaluations, "
                f"{result.wall_time_s:.1f} s. Free parameters: {', '.join(f'`{n}`' for n in result.free)}"
                + (f"; per test: {', '.join(result.per_test)}" if result.per_test else "") + ". "
-               "Standard errors: square roots of the diagonal of s^2 (J^T J)^-1 (infinite: not determined by "
-               "the tests); stack and port-area factors are ratios to the start.")
+               "Standard errors: square roots of the diagonal of the covariance (J^T J)^-1 (sum_i s_i^2 J_i^T J_i) "
+               "(J^T J)^-1 with a noise variance s_i^2 per test (infinite: not determined by the tests); "
+               "stack and port-area factors are ratios to the start.")
     parameters = [["parameter", "value", "stderr", "unit", "initial", "lower", "upper"]] + [
         [name, _fmt(e.value), _fmt(e.stderr), e.unit, _fmt(e.initial), _fmt(e.lower), _fmt(e.upper)]
         for name, e in result.estimates.items()]

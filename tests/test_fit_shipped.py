@@ -23,6 +23,7 @@ def _run_json(capsys, *argv) -> tuple[int, dict]:
 
 @pytest.mark.slow
 def test_fit_of_the_reference_measurements_recovers_the_documented_truth(tmp_path, capsys):
+    """Within 2 % and within 3 standard errors (per-test noise levels: the low-speed tests are noisier)."""
     code, summary = _run_json(capsys, "fit", str(REFERENCE), "--force-offset", "--out", str(tmp_path), "--json")
     assert code == 0 and summary["status"] == "converged"
     truth, default = flatten(load(DamperParameters, REFERENCE / "truth.toml")), flatten(DamperParameters())
@@ -35,6 +36,7 @@ def test_fit_of_the_reference_measurements_recovers_the_documented_truth(tmp_pat
         fitted = summary["parameters"][name]
         assert fitted["value"] == pytest.approx(value, rel=0.02, abs=1.0 if "offset" in name else 0), name
         assert fitted["unit"] and fitted["stderr"] > 0
+        assert abs(fitted["value"] - value) < 3 * fitted["stderr"], name
     assert all(t["nrmse"] < 0.01 for t in summary["tests"])
     assert {"file", "nrmse", "peak_error_compression_pct", "peak_error_rebound_pct"} <= set(summary["tests"][0])
     for name in ("model.json", "report.md", "report.html", "residuals.png", "correlation.png", "loop_01.png"):
