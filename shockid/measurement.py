@@ -22,6 +22,8 @@ SIGN_CONVENTIONS = ("compression-positive", "extension-positive")
 DEFAULT_SIGN = "compression-positive"
 MIN_SAMPLES = 20
 MIN_STROKE = 1e-6  # m, peak-to-peak; below it the displacement is taken as constant
+MIN_CORRELATION = 0.2  # force-velocity correlation below which the force barely follows the velocity
+REVERSED_WORK_SHARE = 0.05  # work per cycle below -this x (pi amplitude half force range): polarity reversed
 
 
 @dataclass
@@ -138,13 +140,15 @@ class Measurement:
         k = self.kept
         r = float(np.corrcoef(self.velocity[k], self.force[k])[0, 1]) if np.ptp(self.force[k]) > 0 else 0.0
         energy = self.energy_per_cycle
-        if energy < 0 or r < 0:
+        # the work of a force of this range in phase with the velocity; a spring force does ~0 work
+        in_phase_work = np.pi * self.amplitude * np.ptp(self.force[k]) / 2
+        if r < -MIN_CORRELATION or energy < -REVERSED_WORK_SHARE * in_phase_work:
             return [f"force and velocity are anti-correlated (r = {r:.2f}, work {energy:.3g} J per cycle): a "
                     f"passive damper's force opposes its motion, so under the declared {self.sign_convention} "
                     "convention they should share sign. The load-cell or displacement polarity is likely "
                     "reversed (a sign option flips both and cannot fix that: reverse one column, e.g. "
                     "--columns force=<column>:-N); do not fit this file as it is"]
-        if r < 0.2:
+        if r < MIN_CORRELATION:
             return [f"force barely correlates with velocity (r = {r:.2f}): is this a damper test, and is the "
                     "velocity right?"]
         return []

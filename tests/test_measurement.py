@@ -85,6 +85,10 @@ def test_too_few_cycles_samples_and_anti_correlated_force():
     reversed_force = Measurement.from_arrays(t, x, -f)
     assert any("anti-correlated" in w for w in reversed_force.warnings)
     assert reversed_force.energy_per_cycle < 0
+    for spring in (3e4 * x, -3e4 * x):  # a force in phase with the stroke does no work: not reversed
+        warnings = Measurement.from_arrays(t, x, spring).warnings
+        assert not any("anti-correlated" in w for w in warnings)
+        assert any("barely correlates" in w for w in warnings)
 
 
 # the shipped files
