@@ -68,11 +68,15 @@ def _plot(measurements, out: Path) -> list[Path]:
 
 def run(args: argparse.Namespace) -> int:
     from .cli import print_json
+    from .errors import InputError
     from .rig_csv import read_rig_series
 
     measurements = read_rig_series(args.files, columns=args.columns, sign=args.sign,
                                    discard_cycles=args.discard_cycles)
-    plots = _plot(measurements, Path(args.plot)) if args.plot else []
+    try:
+        plots = _plot(measurements, Path(args.plot)) if args.plot else []
+    except OSError as err:
+        raise InputError(f"--plot {args.plot}: cannot write the plots ({err.strerror or err})") from None
     if args.json:
         print_json([m.summary() for m in measurements])
         return 0

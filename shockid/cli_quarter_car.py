@@ -97,6 +97,7 @@ def _describe(metrics: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from .cli import print_json
+    from .errors import InputError
     from .io_utils import atomic_write_text
     from .quarter_car import QuarterCar
     from .road_spec import parse_road
@@ -113,9 +114,12 @@ def run(args: argparse.Namespace) -> int:
     metrics = result.metrics()
     if args.out:
         out = Path(args.out)
-        result.to_csv(out / "quarter_car.csv")
-        result.plot(out, f"{metrics['damper']}, {args.road}")
-        atomic_write_text(out / "summary.json", json.dumps(metrics, indent=2, default=float) + "\n")
+        try:
+            result.to_csv(out / "quarter_car.csv")
+            result.plot(out, f"{metrics['damper']}, {args.road}")
+            atomic_write_text(out / "summary.json", json.dumps(metrics, indent=2, default=float) + "\n")
+        except OSError as err:
+            raise InputError(f"--out {args.out}: cannot write the results ({err.strerror or err})") from None
     if args.json:
         print_json(metrics)
     else:

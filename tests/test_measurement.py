@@ -191,3 +191,12 @@ def test_inspect_bad_file_exits_2_with_one_line(capsys, tmp_path):
     err = capsys.readouterr().err
     assert err.startswith("shockid: error: ") and str(bad) in err and "no displacement column" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_inspect_plot_folder_that_cannot_be_written_exits_2(capsys, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["inspect", str(REFERENCE / "sine" / "sine_50mm_1Hz.csv"), "--plot", str(blocker / "plots")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("shockid: error: --plot ") and "cannot write the plots" in err
+    assert len(err.strip().splitlines()) == 1

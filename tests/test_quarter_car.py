@@ -134,11 +134,17 @@ def test_cli_quarter_car_json_and_files(tmp_path, capsys):
     assert header.startswith("time [s],road_height [m]")
 
 
-def test_cli_quarter_car_errors_name_the_option(capsys):
+def test_cli_quarter_car_errors_name_the_option(capsys, tmp_path):
     assert main(["simulate", "quarter-car", "--road", "bump:height=0.05"]) == 2
     assert "missing length, speed" in capsys.readouterr().err
     assert main(["simulate", "quarter-car", "--rebound-damping", "2000", "--road", "step:height=0.05"]) == 2
     assert "--linear-damping" in capsys.readouterr().err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert main(["simulate", "quarter-car", "--linear-damping", "1000", "--road", "step:height=0.05",
+                 "--duration", "0.1", "--out", str(blocker / "run")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("shockid: error: --out ") and "cannot write the results" in err
 
 
 def test_cli_quarter_car_reads_an_identified_model(tmp_path, capsys):
