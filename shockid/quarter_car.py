@@ -141,6 +141,9 @@ def time_grid(duration: float, sample_rate: float) -> tuple[float, ...]:
     if duration <= 0 or sample_rate <= 0:
         raise InputError(f"duration ({duration:g} s) and sample rate ({sample_rate:g} Hz) must be positive")
     n = int(round(duration * sample_rate))
+    if n < 1:
+        raise InputError(f"duration {duration:g} s at {sample_rate:g} Hz gives no output sample after t = 0; "
+                         "lengthen the duration or raise the sample rate")
     return tuple(float(t) for t in np.linspace(0.0, n / sample_rate, n + 1))
 
 

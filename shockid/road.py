@@ -57,6 +57,11 @@ def _sum_lines(weights, lines):
     return np.asarray(lines) @ np.asarray(weights)
 
 
+def _check_start(kind: str, start: float) -> None:
+    if not start >= 0:
+        raise InputError(f"{kind} start = {start:g} s must be 0 or later (the car starts at rest on level road at t = 0)")
+
+
 def smooth_ramp(t, start, duration):
     """Quintic ramp 0 -> 1 on ``[start, start + duration]`` and its time derivative [1/s] (C2)."""
     u = _clip01((t - start) / duration)
@@ -107,6 +112,7 @@ class Step(Road):
     def __init__(self, height: float, ramp: float = 5e-3, start: float = 0.0):
         if ramp <= 0:
             raise InputError(f"step ramp = {ramp:g} s must be positive (a short smooth ramp, e.g. 5ms)")
+        _check_start("step", start)
         super().__init__([height, ramp, start], abs(height) or 1.0, start, start + ramp, start)
         self.height = float(height)
         self.max_step = ramp / 2
@@ -126,6 +132,7 @@ class Bump(Road):
     def __init__(self, height: float, length: float, speed: float, start: float = 0.0):
         if length <= 0 or speed <= 0:
             raise InputError(f"bump length ({length:g} m) and speed ({speed:g} m/s) must be positive")
+        _check_start("bump", start)
         self.height, self.length, self.speed = float(height), float(length), float(speed)
         self.omega = math.pi * speed / length  # rad/s, seed omega_b
         self.crossing_time = length / speed

@@ -73,6 +73,8 @@ def parse_road(spec: str) -> Road:
     if kind == "file":
         path, _, options = rest.partition(",speed=")
         speed = parse_quantity(options, "velocity", "--road file speed") if options else None
+        if speed is not None and not speed > 0:
+            raise InputError(f"--road file speed = {speed:g} m/s must be positive")
         return read_road_csv(path.strip(), speed)
     if kind not in _KEYS:
         raise InputError(f"--road: unknown road '{kind}' (choose step, bump, sine, iso8608 or file; "

@@ -145,6 +145,9 @@ def test_cli_quarter_car_errors_name_the_option(capsys, tmp_path):
                  "--duration", "0.1", "--out", str(blocker / "run")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("shockid: error: --out ") and "cannot write the results" in err
+    assert main(["simulate", "quarter-car", "--linear-damping", "1000", "--road", "step:height=0.05",
+                 "--sample-rate", "1e-3"]) == 2
+    assert "gives no output sample" in capsys.readouterr().err
 
 
 def test_cli_quarter_car_reads_an_identified_model(tmp_path, capsys):

@@ -154,6 +154,12 @@ def test_road_specs_parse_and_name_their_errors(tmp_path):
     np.testing.assert_allclose(profile.sample(np.array([0.0, 0.5, 1.0]))[0], [0, 0.002, 0])
     with pytest.raises(InputError, match="add the speed"):
         read_road_csv(csv)
+    for speed in ("0", "-2"):
+        with pytest.raises(InputError, match="speed = .* must be positive"):
+            parse_road(f"file:{csv},speed={speed}")
+    for spec in ("step:height=0.05,start=-1", "bump:height=0.05,length=0.2,speed=2.5,start=-0.02"):
+        with pytest.raises(InputError, match="must be 0 or later"):  # the car would not start at rest
+            parse_road(spec)
     (tmp_path / "bad.csv").write_text("t,z\n0,1\n1,2\n")
     with pytest.raises(InputError, match="'height' column"):
         read_road_csv(tmp_path / "bad.csv")
