@@ -6,14 +6,13 @@ SPEC is ``KIND:key=value,...`` with values in SI or with units (``50mm``, ``20 m
 - ``bump:height=A,length=L,speed=V[,start=0]``
 - ``sine:amplitude=A,frequency=F[,duration=5][,fade=0.5]``
 - ``iso8608:class=C,speed=V,length=L,seed=N[,components=100][,fade=1]``
-- ``file:PATH[,speed=V]``: a CSV with a ``time`` or ``distance`` column and a ``height`` column
-  (units in the header, ``height [mm]``; SI without); distance needs ``speed``.
+- ``file:PATH[,speed=V]``: a text file with a ``time`` or ``distance`` column and a ``height`` column
+  (units in the header, ``height [mm]``; SI without), in any layout rig files may have; distance needs
+  ``speed``.
 """
 
 from __future__ import annotations
 
-import csv
-import re
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,6 @@ _KEYS = {
     "iso8608": ({"class": "text", "speed": "velocity", "length": "length", "seed": "integer",
                  "components": "integer", "fade": "time"}, ("class", "speed", "length", "seed")),
 }
-_HEADER = re.compile(r"^\s*([^\[\(]*?)\s*(?:[\[\(]\s*([^\]\)]*)\s*[\]\)])?\s*$")
 
 
 def _parse_items(kind: str, text: str) -> dict:
@@ -90,43 +88,40 @@ def parse_road(spec: str) -> Road:
                    v.get("fade", 1.0))
 
 
-def _column(header: list[str], word: str):
-    for i, name in enumerate(header):
-        label, unit = _HEADER.match(name).groups()
-        if label.strip().lower().startswith(word):
-            return i, (unit or "").strip()
-    return None, None
+def _column(parsed: list[tuple[str, str | None]], word: str) -> int | None:
+    return next((i for i, (name, _) in enumerate(parsed) if name.startswith(word)), None)
 
 
 def read_road_csv(path: str | Path, speed: float | None = None) -> SampledProfile:
-    """A road profile from a CSV file: ``time`` or ``distance`` column and ``height`` column."""
+    """A road profile from a text file: a ``time`` [s] or ``distance`` [m] column and a ``height`` [m]
+    column, units in the header or a units row; any layout the rig-file reader takes
+    (:mod:`shockid.rig_text`: commas, tabs, semicolons with decimal commas, whitespace)."""
+    from .rig_columns import canonical_unit, parse_header
+    from .rig_text import parse_table
+
     path = Path(path)
-    try:
-        rows = list(csv.reader(path.read_text().splitlines()))
-    except OSError as err:
-        raise InputError(f"{path}: cannot read road file ({err.strerror})") from None
-    rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
-    if len(rows) < 3:
-        raise InputError(f"{path}: a road file needs a header and at least two rows")
-    header = rows[0]
-    i_time, time_unit = _column(header, "time")
-    i_dist, dist_unit = _column(header, "distance")
-    i_height, height_unit = _column(header, "height")
+    table = parse_table(path)
+    parsed = parse_header(table.labels, table.units_row) if table.labels is not None else []
+    i_time, i_dist, i_height = (_column(parsed, word) for word in ("time", "distance", "height"))
     if i_height is None or (i_time is None and i_dist is None):
-        raise InputError(f"{path}: expected a 'time' or 'distance' column and a 'height' column, "
-                         f"found {', '.join(header)}")
+        found = ", ".join(table.labels) if table.labels is not None else f"{table.n_fields} unnamed columns"
+        raise InputError(f"{path}: expected a 'time' or 'distance' column and a 'height' column, found {found}")
+    if len(table.rows) < 2:
+        raise InputError(f"{path}: a road file needs a header and at least two rows")
     if i_time is None and speed is None:
         raise InputError(f"{path}: the profile is given over distance; add the speed (file:{path},speed=10)")
-    i_x, x_unit, dimension = (i_time, time_unit, "time") if i_time is not None else (i_dist, dist_unit, "length")
+
+    def si(index: int, dimension: str) -> np.ndarray:
+        unit = parsed[index][1]
+        try:
+            factor = unit_factor(canonical_unit(unit), dimension) if unit else 1.0
+        except InputError as err:
+            raise InputError(f"{path}: column '{table.labels[index].strip()}': {err}") from None
+        return table.numbers(index) * factor
+
+    times = si(i_time, "time") if i_time is not None else si(i_dist, "length") / speed
+    heights = si(i_height, "length")
     try:
-        data = np.array([[float(r[i_x]), float(r[i_height])] for r in rows[1:]])
-    except (ValueError, IndexError):
-        raise InputError(f"{path}: every row needs numbers in columns '{header[i_x]}' and '{header[i_height]}'") \
-            from None
-    x = data[:, 0] * (unit_factor(x_unit, dimension) if x_unit else 1.0)
-    height = data[:, 1] * (unit_factor(height_unit, "length") if height_unit else 1.0)
-    times = x if dimension == "time" else x / speed
-    try:
-        return SampledProfile(times - times[0], height)
+        return SampledProfile(times - times[0], heights)
     except InputError as err:
         raise InputError(f"{path}: {err}") from None
