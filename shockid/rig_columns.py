@@ -152,7 +152,10 @@ def parse_mapping(text: str | None) -> dict[str, tuple[str, str | None]]:
             raise InputError(f"--columns: '{item.strip()}' names no column ({example})")
         unit = unit.strip() if colon else None
         if unit is not None:
-            to_si(role, unit)  # unknown units fail here, before the file is read
+            try:
+                to_si(role, unit)  # unknown units fail here, before the file is read
+            except InputError as err:
+                raise InputError(f"--columns {item.strip()}: {err}") from None
         mapping[role] = (column.strip(), unit or None)
     return mapping
 
@@ -183,6 +186,9 @@ def resolve_columns(labels: list[str] | None, units_row: list[str] | None, n_fie
     parsed = parse_header(labels, units_row) if labels is not None else None
     for role, (target, unit) in mapping.items():
         index = _find(target, labels, n_fields, role)
+        twice = next((c.role for c in columns.values() if c.index == index), None)
+        if twice is not None:
+            raise InputError(f"--columns: column {index} is mapped to both {twice} and {role}")
         label = labels[index].strip() if labels else ""
         columns[role] = Column(role, index, label, unit if unit or parsed is None else parsed[index][1])
     used = {c.index for c in columns.values()}

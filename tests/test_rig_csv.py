@@ -179,6 +179,8 @@ def test_empty_and_binary_files(tmp_path, content, message):
     ("force=1:mm", "is a length, expected a force"),
     ("time=0:s,displacement=1:m,force=7:N", "the file has columns 0 to 2"),
     ("force=thrust", "no column named 'thrust'"),
+    ("time=0:s,displacement=1:m,force=1:N", "column 1 is mapped to both displacement and force"),
+    ("temperature=2:furlong", r"--columns temperature=2:furlong: unknown temperature unit"),
 ])
 def test_bad_column_mappings(good_lines, tmp_path, columns, message):
     path = write(tmp_path / "ok.csv", good_lines)
