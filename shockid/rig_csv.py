@@ -10,6 +10,7 @@ writes), else the project default ``compression-positive`` is assumed and a warn
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,8 @@ def read_rig_file(path: str | Path, columns: str | None = None, sign: str | None
         raise InputError(f"{path}: no {' or '.join(missing)} column{hints} (columns {listed}); expected "
                          f"names such as 'Time [s]', 'Position (mm)', 'Force [N]', or map them with "
                          f"--columns time=0:s,displacement=1:mm,force=3:N")
+    if table.is_timestamp_column(found["time"].index):
+        found["time"] = replace(found["time"], unit=TIMESTAMP_UNIT)
     warnings: list[str] = []
     values = {role: _column_values(table, column, warnings) for role, column in found.items()}
     _check_time(table, found["time"], values["time"])
@@ -100,8 +103,8 @@ def _check_sign(sign: str | None) -> str | None:
 
 
 def _column_values(table: RigTable, column: Column, warnings: list[str]) -> np.ndarray:
-    """SI values of a column; ISO timestamps (or unit ``iso``) become seconds since the first sample."""
-    if column.role == "time" and ((column.unit or "").lower() == TIMESTAMP_UNIT or table.is_timestamp_column(column.index)):
+    """SI values of a column; ISO timestamps (unit ``iso``) become seconds since the first sample."""
+    if column.role == "time" and (column.unit or "").lower() == TIMESTAMP_UNIT:
         return table.timestamps(column.index)
     try:
         factor, offset = to_si(column.role, column.unit)

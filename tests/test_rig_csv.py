@@ -262,6 +262,11 @@ def test_timestamps_are_recognised_whatever_the_unit_says(tmp_path, sim):
     path = write(tmp_path / "stamped.csv", ["Time [s],Position [m],Force [N]", *body])
     m = read_rig_file(path, recenter=False)
     np.testing.assert_allclose(m.time, sim.time - sim.time[0], atol=1e-6)
+    assert m.columns[0] == "time = column 0 'Time [s]' [iso]"
+    european = [line.replace(",", ";").replace(".", ",") for line in body]  # ISO 8601 allows a decimal comma
+    m = read_rig_file(write(tmp_path / "stamped_de.csv", ["Zeit;Weg [m];Kraft [N]", *european]), recenter=False)
+    np.testing.assert_allclose(m.time, sim.time - sim.time[0], atol=1e-6)
+    np.testing.assert_allclose(m.force, sim.force, rtol=1e-8)
     with pytest.raises(InputError, match="expected an ISO timestamp"):
         read_rig_file(write(tmp_path / "numbers.csv", ["t,x [m],f [N]", *rows(sim.time, sim.displacement, sim.force)]),
                       columns="time=0:iso")
