@@ -4,16 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .plotting import save_figure
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from .plotting import _pyplot, save_figure
 
 
 def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None) -> Path:
