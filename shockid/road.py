@@ -132,6 +132,8 @@ class Bump(Road):
     def __init__(self, height: float, length: float, speed: float, start: float = 0.0):
         if length <= 0 or speed <= 0:
             raise InputError(f"bump length ({length:g} m) and speed ({speed:g} m/s) must be positive")
+        if height == 0:
+            raise InputError("bump height = 0 m: give a non-zero height (negative for a pothole)")
         _check_start("bump", start)
         self.height, self.length, self.speed = float(height), float(length), float(speed)
         self.omega = math.pi * speed / length  # rad/s, seed omega_b
@@ -182,6 +184,8 @@ def sine(amplitude: float, frequency: float, duration: float = 5.0, fade: float 
     """Sine road ``amplitude`` [m] at ``frequency`` [Hz] (as felt by the tyre), faded in over ``fade`` [s]."""
     if frequency <= 0:
         raise InputError(f"sine frequency = {frequency:g} Hz must be positive")
+    if amplitude == 0:
+        raise InputError("sine amplitude = 0 m: give a non-zero amplitude (the response is taken relative to it)")
     road = SumOfSines([amplitude], [2 * math.pi * frequency], [0.0], fade, duration)
     road.kind, road.omega = "sine", 2 * math.pi * frequency
     return road

@@ -160,6 +160,9 @@ def test_road_specs_parse_and_name_their_errors(tmp_path):
     for spec in ("step:height=0.05,start=-1", "bump:height=0.05,length=0.2,speed=2.5,start=-0.02"):
         with pytest.raises(InputError, match="must be 0 or later"):  # the car would not start at rest
             parse_road(spec)
+    for spec in ("bump:height=0,length=0.2,speed=2.5", "sine:amplitude=0,frequency=1"):
+        with pytest.raises(InputError, match="= 0 m: give a non-zero"):  # metrics are relative to it
+            parse_road(spec)
     (tmp_path / "bad.csv").write_text("t,z\n0,1\n1,2\n")
     with pytest.raises(InputError, match="'height' column"):
         read_road_csv(tmp_path / "bad.csv")
