@@ -52,4 +52,6 @@ def load_vehicle(spec: str | None) -> VehicleParameters:
         return bundled_vehicle("seed")
     if spec in BUNDLED_VEHICLES:
         return bundled_vehicle(spec)
+    if not Path(spec).exists():
+        raise ParameterError(f"vehicle '{spec}': no such file, and not a bundled set ({', '.join(BUNDLED_VEHICLES)})")
     return load(VehicleParameters, spec)

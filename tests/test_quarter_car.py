@@ -113,6 +113,8 @@ def test_bundled_vehicles_and_parameter_files(tmp_path):
         VehicleParameters(sprung_mass=-1.0)
     with pytest.raises(ParameterError, match="unknown bundled vehicle"):
         bundled_vehicle("bus")
+    with pytest.raises(ParameterError, match=r"vehicle 'bus': no such file, and not a bundled set \(seed, megane\)"):
+        load_vehicle("bus")
     with pytest.raises(ParameterError, match="non-negative"):
         LinearDamper(-5.0)
 
