@@ -6,10 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from shockid.errors import InputError
 from shockid.iso2631 import comfort_band, weighted_acceleration, wk_magnitude
-from shockid.metrics import damped_frequency, peak, rise_time, rms, settling_time, transient_metrics
+from shockid.metrics import damped_frequency, peak, rms, settling_time, transient_metrics
 from shockid.quarter_car import linear_quarter_car
 from shockid.road import ISO8608_BAND, ISO8608_GD0, Bump, SampledProfile, Step, iso8608, iso8608_psd, sine
 from shockid.road_spec import parse_road, read_road_csv
@@ -130,7 +131,12 @@ def test_metrics_of_an_analytic_second_order_step():
     assert np.all(np.abs(y[t > ts + 1e-3] - 1) <= 0.02)
     assert abs(np.interp(ts, t, y) - 1) == pytest.approx(0.02, abs=1e-4)
     assert m["settling_time_5pct_s"] < ts
-    assert m["rise_time_s"] == pytest.approx(rise_time(t, y, 1.0))
+    def response(time):
+        return 1 - math.exp(-zeta * wn * time) * (math.cos(wd * time) + zeta / math.sqrt(1 - zeta ** 2) * math.sin(wd * time))
+
+    first_peak = math.pi / wd  # the response rises monotonically up to its first peak
+    t10, t90 = (brentq(lambda time: response(time) - level, 0.0, first_peak, xtol=1e-12) for level in (0.1, 0.9))
+    assert m["rise_time_s"] == pytest.approx(t90 - t10, rel=1e-5)
     assert settling_time(t, np.ones(5), 1.0, 0.02, 0.0) == 0.0
     assert settling_time(t[:5], np.arange(5.0), 0.0, 0.02, 0.0) is None
     assert peak(t, y)[0] == pytest.approx(1 + m["overshoot_pct"] / 100, rel=1e-8)
