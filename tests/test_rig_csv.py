@@ -119,6 +119,15 @@ def test_sign_assumed_says_so_and_reversed_load_cell_is_flagged(sim, tmp_path):
     np.testing.assert_allclose(fixed.force, sim.force, rtol=1e-8)
 
 
+def test_an_optional_column_in_an_unknown_unit_is_reported_not_silently_dropped(sim, tmp_path):
+    body = rows(sim.time, sim.displacement, sim.velocity / 0.3048, sim.force)
+    path = write(tmp_path / "feet.csv", ["time [s],position [m],velocity (ft/s),force [N]", *body])
+    m = read_rig_file(path, sign="compression-positive")
+    assert m.velocity_source == "derived"
+    assert any(w.startswith("velocity not read (column 'velocity (ft/s)' has the name, but unknown unit 'ft/s'")
+               for w in m.warnings)
+
+
 def test_conflicting_sign_is_reported(sim, tmp_path):
     m = read_rig_file(sim.to_csv(tmp_path / "sine.csv"), sign="extension-positive")
     assert any("the file states compression-positive" in w for w in m.warnings)
