@@ -43,10 +43,11 @@ def read_rig_file(path: str | Path, columns: str | None = None, sign: str | None
     found = resolve_columns(table.labels, table.units_row, table.n_fields, mapping)
     missing = [role for role in REQUIRED_ROLES if role not in found]
     if missing:
-        listed = ", ".join(f"{i}: '{label}'" for i, label in enumerate(table.labels)) if table.labels \
-            else f"{table.n_fields} unnamed columns"
+        n = table.n_fields
+        listed = "columns " + ", ".join(f"{i}: '{label}'" for i, label in enumerate(table.labels)) if table.labels \
+            else f"{n} unnamed column{'s' if n != 1 else ''}"
         hints = "".join(why_missing(role, table.labels, table.units_row) for role in missing)
-        raise InputError(f"{path}: no {' or '.join(missing)} column{hints} (columns {listed}); expected "
+        raise InputError(f"{path}: no {' or '.join(missing)} column{hints} ({listed}); expected "
                          f"names such as 'Time [s]', 'Position (mm)', 'Force [N]', or map them with "
                          f"--columns time=0:s,displacement=1:mm,force=3:N")
     if table.is_timestamp_column(found["time"].index):
