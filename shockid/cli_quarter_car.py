@@ -98,7 +98,7 @@ def _describe(metrics: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     from .cli import print_json
     from .errors import InputError
-    from .io_utils import atomic_write_text
+    from .io_utils import atomic_write_text, json_safe
     from .quarter_car import QuarterCar
     from .road_spec import parse_road
     from .simulate import SolverSettings
@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             result.to_csv(out / "quarter_car.csv")
             result.plot(out, f"{metrics['damper']}, {args.road}")
-            atomic_write_text(out / "summary.json", json.dumps(metrics, indent=2, default=float) + "\n")
+            atomic_write_text(out / "summary.json", json.dumps(json_safe(metrics), indent=2, allow_nan=False) + "\n")
         except OSError as err:
             raise InputError(f"--out {args.out}: cannot write the results ({err.strerror or err})") from None
     if args.json:
