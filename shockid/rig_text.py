@@ -97,6 +97,11 @@ def read_text(path: Path) -> str:
         raise InputError(f"{path}: cannot read the file ({err.strerror or err})") from None
     if not data.strip():
         raise InputError(f"{path}: the file is empty, expected a rig export (CSV/TSV/text columns)")
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 with a byte-order mark ("Unicode text" exports)
+        try:
+            data = data.decode("utf-16").encode("utf-8")
+        except UnicodeDecodeError:
+            pass  # not UTF-16 after all: judged as bytes below
     head = data[:8192]
     controls = sum(b < 32 and b not in (9, 10, 13, 12) for b in head)
     if b"\x00" in head or controls > len(head) / 100:

@@ -90,6 +90,13 @@ def test_units_row_preamble_kgf_and_absolute_position(sim, tmp_path):
     np.testing.assert_allclose(m.displacement + m.displacement_offset - 0.120, sim.displacement, atol=1e-9)
 
 
+def test_utf16_unicode_text_export(sim, tmp_path):
+    lines = ["Time [s]\tPosition [mm]\tForce [N]", *rows(sim.time, sim.displacement * 1e3, sim.force, sep="\t")]
+    path = tmp_path / "unicode.txt"
+    path.write_bytes("\r\n".join(lines).encode("utf-16"))  # with its byte-order mark, as Excel writes it
+    assert_same(read_rig_file(path, sign="compression-positive", recenter=False), sim, atol_x=1e-9)
+
+
 def test_headerless_file_with_an_explicit_mapping(sim, tmp_path):
     path = write(tmp_path / "raw.dat", rows(sim.time * 1e3, sim.force, sim.displacement * 1e3, sep=" "))
     m = read_rig_file(path, columns="time=0:ms,displacement=2:mm,force=1:N", sign="compression-positive",

@@ -179,7 +179,7 @@ def test_road_files_take_the_rig_file_layouts_and_name_their_errors(tmp_path):
     european.write_text("Zeit;x\ntime;height\nms;mm\n0;0,0\n500;2,5\n1000;0,0\n")  # units row, decimal commas
     profile = read_road_csv(european)
     np.testing.assert_allclose(profile.sample(np.array([0.25, 0.5, 2.0]))[0], [1.25e-3, 2.5e-3, 0.0])
-    cases = [(b"\xff\xfe\x00t\x00i\x00m\x00e", "binary file"),
+    cases = [(bytes(range(256)), "binary file"),
              (b"time [s],height [furlong]\n0,0\n1,1\n", r"road.csv: column 'height \[furlong\]': unknown unit"),
              (b"time [s],height [mm]\n0,0\n1,abc\n", r"road.csv, line 3, column 1 .*expected a number, found 'abc'"),
              (b"time [s],height [mm]\n0,0\n", "at least two rows"),
