@@ -52,8 +52,8 @@ def read_rig_file(path: str | Path, columns: str | None = None, sign: str | None
                          f"--columns time=0:s,displacement=1:mm,force=3:N")
     if table.is_timestamp_column(found["time"].index):
         found["time"] = replace(found["time"], unit=TIMESTAMP_UNIT)
-    warnings = [f"{role} not read{hint}" for role in OPTIONAL_ROLES if role not in found
-                and (hint := why_missing(role, table.labels, table.units_row))]
+    warnings = list(table.notes) + [f"{role} not read{hint}" for role in OPTIONAL_ROLES if role not in found
+                                    and (hint := why_missing(role, table.labels, table.units_row))]
     values = {role: _column_values(table, column, warnings) for role, column in found.items()}
     _check_time(table, found["time"], values["time"])
     if found["displacement"].unit is None and np.ptp(values["displacement"]) > MAX_ASSUMED_STROKE:

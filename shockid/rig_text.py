@@ -38,6 +38,7 @@ class RigTable:
     rows: list[list[str]]
     line_numbers: list[int]
     comments: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what the reader left out, for the warnings
 
     @property
     def n_fields(self) -> int:
@@ -164,6 +165,11 @@ def parse_table(path: Path) -> RigTable:
                          "lines, expected rows of time, displacement and force values")
     n_fields = len(split[start][1])
     labels, units_row = _header([line for _, line in numbered[:start]], delimiter, n_fields)
+    notes = []
+    if labels is None and start > 0 and len(split[start - 1][1]) > 1:
+        number, cells = split[start - 1]
+        notes.append(f"line {number} looks like a header but has {len(cells)} cells and the data {n_fields}: "
+                     "not read as the header (columns taken by position)")
     rows, line_numbers = [], []
     for number, cells in split[start:]:
         if len(cells) != n_fields:
@@ -172,7 +178,7 @@ def parse_table(path: Path) -> RigTable:
         rows.append(cells)
         line_numbers.append(number)
     return RigTable(path, delimiter, decimal_comma, labels, units_row, rows, line_numbers,
-                    comments + [line for _, line in numbered[:start]])
+                    comments + [line for _, line in numbered[:start]], notes)
 
 
 def _header(before: list[str], delimiter: str, n_fields: int) -> tuple[list[str] | None, list[str] | None]:

@@ -90,6 +90,12 @@ def test_units_row_preamble_kgf_and_absolute_position(sim, tmp_path):
     np.testing.assert_allclose(m.displacement + m.displacement_offset - 0.120, sim.displacement, atol=1e-9)
 
 
+def test_a_header_that_does_not_fit_the_data_is_reported(sim, tmp_path):
+    body = rows(sim.time, sim.displacement, sim.force)
+    m = read_rig_file(write(tmp_path / "short_header.csv", ["time [s],force [N]", *body]), sign="compression-positive")
+    assert any(w.startswith("line 1 looks like a header but has 2 cells and the data 3") for w in m.warnings)
+
+
 def test_utf16_unicode_text_export(sim, tmp_path):
     lines = ["Time [s]\tPosition [mm]\tForce [N]", *rows(sim.time, sim.displacement * 1e3, sim.force, sep="\t")]
     path = tmp_path / "unicode.txt"
