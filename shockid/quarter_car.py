@@ -173,8 +173,8 @@ class QuarterCar:
         if duration is None:
             duration = road.end + 3.0 if road.transient else road.end
         grid = time_grid(duration, sample_rate)
-        symbolic = self.symbolic(road)
         t0 = _time.perf_counter()
+        symbolic = self.symbolic(road)  # the symbolic model is part of the one-off build
         key = (self.damper.structure, road.structure, self.tyre_lift_off, grid, self.settings, road.max_step)
         integrator = _cached(_INTEGRATORS, key, lambda: symbolic.integrator(grid, self.settings, road.max_step))
         build = _time.perf_counter() - t0
