@@ -128,8 +128,9 @@ def ride_metrics(t, signals: dict, static_tyre_load: float, window) -> dict:
     """Ride statistics over ``window`` (a boolean mask of samples): body acceleration (plain and
     ISO 2631-1 Wk-weighted RMS, with the comfort band), suspension travel, dynamic tyre load.
 
-    For a step or a bump the window is the whole record, so RMS values depend on its duration; the
-    Wk filter needs a sample rate of a few hundred hertz or more (its band reaches 100 Hz).
+    For a step or a bump the window runs from its start to the end of the record, so RMS values depend
+    on the record's duration; the Wk filter needs a sample rate of a few hundred hertz or more (its
+    band reaches 100 Hz).
     """
     from .iso2631 import comfort_band, weighted_acceleration
 

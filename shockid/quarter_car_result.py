@@ -58,7 +58,8 @@ class QuarterCarResult:
                 "residual_J": road - stored - damper - tyre}
 
     def stationary_window(self) -> np.ndarray:
-        """Samples used for ride statistics (all of them for a step or bump, after the fade-in otherwise)."""
+        """Samples used for ride statistics: from the road's ``stationary_from`` (a step's or bump's start;
+        a sine or random road's fade-in plus settling), or all of them if fewer than 11 samples remain."""
         window = self.time >= self.road.stationary_from
         return window if np.count_nonzero(window) > 10 else np.ones_like(self.time, dtype=bool)
 
