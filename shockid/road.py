@@ -59,7 +59,8 @@ def _sum_lines(weights, lines):
 
 def _check_start(kind: str, start: float) -> None:
     if not start >= 0:
-        raise InputError(f"{kind} start = {start:g} s must be 0 or later (the car starts at rest on level road at t = 0)")
+        raise InputError(f"{kind} start = {start:g} s must be 0 or later "
+                         "(the car starts at rest on level road at t = 0)")
 
 
 def smooth_ramp(t, start, duration):

@@ -132,7 +132,8 @@ def test_metrics_of_an_analytic_second_order_step():
     assert abs(np.interp(ts, t, y) - 1) == pytest.approx(0.02, abs=1e-4)
     assert m["settling_time_5pct_s"] < ts
     def response(time):
-        return 1 - math.exp(-zeta * wn * time) * (math.cos(wd * time) + zeta / math.sqrt(1 - zeta ** 2) * math.sin(wd * time))
+        return 1 - math.exp(-zeta * wn * time) * (math.cos(wd * time)
+                                                  + zeta / math.sqrt(1 - zeta ** 2) * math.sin(wd * time))
 
     first_peak = math.pi / wd  # the response rises monotonically up to its first peak
     t10, t90 = (brentq(lambda time: response(time) - level, 0.0, first_peak, xtol=1e-12) for level in (0.1, 0.9))
