@@ -68,7 +68,9 @@ def unit_factor(unit: str, dimension: str | None = None) -> float:
     """Factor that converts a value in ``unit`` to SI; checks the dimension when given."""
     key = unit.strip().lower()
     if key not in UNITS:
-        raise InputError(f"unknown unit '{unit}' (known: {', '.join(sorted(k for k in UNITS if k))})")
+        known = sorted(k for k, (dim, _) in UNITS.items() if k and (dimension is None or dim == dimension))
+        what = f"{dimension} units" if dimension else "units"
+        raise InputError(f"unknown unit '{unit}' (known {what}: {', '.join(known)})")
     found, factor = UNITS[key]
     if dimension is not None and found != dimension:
         raise InputError(f"unit '{unit}' is a {found}, expected a {dimension} ({SI_UNIT[dimension]})")
