@@ -23,7 +23,7 @@ from .fit_data import SineLoop
 from .fit_parameters import DEFAULT_FREE, FreeParameter, apply_free, resolve_free
 from .fit_sensitivity import loop_sensitivity
 from .params import flatten, with_values
-from .simulate import DamperRig, SolverSettings, _structure_template, call_quietly
+from .simulate import DamperRig, SolverSettings, _structure_template, call_quietly, failure_reason
 
 SOLVERS = ("trf", "ipopt")
 FAILURE_RESIDUAL = 10.0  # residual of every sample when the integrator fails: far above any fit's
@@ -156,7 +156,7 @@ def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
             force, _ = call_quietly(model.evaluate, np.zeros(0), base, loop.amplitude, loop.frequency)
         except RuntimeError as err:
             raise IntegratorError(f"{loop.name}: {settings.method.upper()} failed on this test: "
-                                  f"{str(err).strip().splitlines()[-1]}") from None
+                                  f"{failure_reason(err)}") from None
         forces.append(np.asarray(force).ravel()[inverse])
     return forces
 

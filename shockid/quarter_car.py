@@ -28,7 +28,7 @@ from .params import flatten
 from .physics.smooth import smooth_max0
 from .quarter_car_result import QuarterCarResult
 from .road import Road
-from .simulate import SolverSettings, call_quietly
+from .simulate import SolverSettings, call_quietly, failure_reason
 from .vehicle_params import GRAVITY, VehicleParameters
 
 VEHICLE_SCALES = (1e-2, 1e-1, 1e-2, 1e-1)  # x1, v1, x2, v2 in m, m/s: the integrator sees O(1) numbers
@@ -183,9 +183,8 @@ class QuarterCar:
         try:
             sol = call_quietly(integrator, x0=symbolic.initial(p), p=p)
         except RuntimeError as err:
-            reason = str(err).strip().splitlines()[-1]
             raise IntegratorError(f"{self.settings.method.upper()} failed on the quarter car "
-                                  f"({road.kind} road): {reason}; {self.damper.failure_hint}") from None
+                                  f"({road.kind} road): {failure_reason(err)}; {self.damper.failure_hint}") from None
         wall = _time.perf_counter() - t0
         states = np.asarray(sol["xf"])
         n = len(symbolic.scales)

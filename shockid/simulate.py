@@ -9,6 +9,7 @@ between samples, so the displacement is reproduced exactly at the samples.
 
 from __future__ import annotations
 
+import re
 import time as _time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -139,6 +140,23 @@ class SymbolicRig:
         """``name(x0, p[, u]) -> (xf, qf)``: the layout of a CasADi integrator with the work as quadrature."""
         n = self.z.shape[0]
         return ca.Function(name, inputs, [states[:n, :], states[n, :] * WORK_SCALE], input_names, ["xf", "qf"])
+
+
+_SOLVER_FLAGS = {
+    "TOO_MUCH_WORK": "too many steps (raise max_steps, or the model left its valid range)",
+    "CONV_FAILURE": "the Newton iteration failed repeatedly (a stiff jump the model cannot follow)",
+    "ERR_FAILURE": "the error test failed repeatedly (tolerances too tight, or a discontinuity)",
+    "TOO_MUCH_ACC": "the requested accuracy cannot be reached (tolerances too tight)",
+}
+
+
+def failure_reason(err: Exception) -> str:
+    """A readable reason from a CasADi/SUNDIALS error: the solver's return flag and what it means."""
+    text = str(err)
+    match = re.search(r'returned "((?:CV|IDA)_(\w+))"', text)
+    if match:
+        return f"{match.group(1)}: {_SOLVER_FLAGS.get(match.group(2), 'see the SUNDIALS documentation')}"
+    return text.strip().splitlines()[-1] if text.strip() else type(err).__name__
 
 
 def call_quietly(function: ca.Function, *args, **kwargs):
@@ -273,8 +291,8 @@ class DamperRig:
         try:
             return call_quietly(integrator, **inputs)
         except RuntimeError as err:
-            reason = str(err).strip().splitlines()[-1]
-            raise IntegratorError(f"{self.settings.method.upper()} failed on the {what}: {reason}") from None
+            raise IntegratorError(f"{self.settings.method.upper()} failed on the {what}: {failure_reason(err)}") \
+                from None
 
     def _result(self, t, z, velocity, work, cycles) -> SimulationResult:
         out = np.asarray(self.symbolic.outputs.map(z.shape[1])(z, velocity[None, :], self.values))
