@@ -25,6 +25,8 @@ def register(sub) -> None:
                    help="also fit a load-cell zero offset [N] (rig.force_offset); shared by the tests unless "
                         "named in --per-test; validate adds a shared one to its predictions")
     p.add_argument("--per-test", default="", help="free parameters fitted separately for each test")
+    p.add_argument("--weights", metavar="W1,W2,...",
+                   help="per-test weights in the order the tests are read (default: all 1)")
     p.add_argument("--init", metavar="FILE.toml", help="starting parameter set (default: the bundled damper)")
     p.add_argument("--method", choices=("trf", "ipopt"), default="trf",
                    help="trf: trust-region least squares (default); ipopt: IPOPT with Gauss-Newton Hessian")
@@ -40,7 +42,8 @@ def register(sub) -> None:
     v.set_defaults(func=run_validate)
 
 
-def _read_loops(args):
+def _read_loops(args, weights: str | None = None):
+    from .errors import InputError
     from .fit_data import loops_from_measurements
     from .rig_csv import read_rig_series
 
@@ -48,7 +51,16 @@ def _read_loops(args):
     for m in measurements:
         for warning in m.warnings:
             sys.stderr.write(f"warning: {m.source}: {warning}\n")
-    return loops_from_measurements(measurements)
+    if weights is None:
+        return loops_from_measurements(measurements)
+    try:
+        values = [float(w) for w in weights.split(",")]
+    except ValueError:
+        raise InputError(f"--weights: expected comma-separated numbers, got '{weights}'") from None
+    if len(values) != len(measurements):
+        raise InputError(f"--weights: {len(values)} weights for {len(measurements)} tests "
+                         f"({', '.join(m.source for m in measurements)})")
+    return loops_from_measurements(measurements, values)
 
 
 def _progress(evaluation: int, cost: float) -> None:
@@ -65,7 +77,7 @@ def run_fit(args: argparse.Namespace) -> int:
     from .report import write_report
 
     initial = load_damper_parameters(args.init)
-    loops = _read_loops(args)
+    loops = _read_loops(args, args.weights)
     fixed = parse_assignments(args.fix, initial)
     if args.free is not None:
         free = tuple(n.strip() for n in args.free.split(",") if n.strip())

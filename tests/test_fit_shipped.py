@@ -93,3 +93,9 @@ def test_json_output_has_no_nan_or_infinity(capsys):
 
     print_json({"stderr": float("inf"), "values": [1.0, float("nan")]})
     assert json.loads(capsys.readouterr().out) == {"stderr": None, "values": [1.0, None]}
+
+
+def test_per_test_weights_must_match_the_tests(capsys):
+    one = str(REFERENCE / "sine" / "sine_50mm_2Hz.csv")
+    assert main(["fit", one, "--weights", "1,2"]) == 2
+    assert "2 weights for 1 tests" in capsys.readouterr().err
