@@ -12,7 +12,7 @@ def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None
     optionally with a fourth item, a dict of matplotlib line options;
     ``road`` an optional ``(time, height)`` drawn dashed (seed Figs 9-12); ``xlim`` a time range [s]."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))  # the legend goes to the right, outside the axes
     if road is not None:
         ax.plot(road[0], road[1] * 100, "k--", lw=1, label="road")
     for label, t, x, *style in curves:
@@ -20,7 +20,7 @@ def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None
     ax.set_xlabel("time [s]")
     ax.set_ylabel("displacement [cm] (up +, from static equilibrium)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     if xlim is not None:
         ax.set_xlim(*xlim)
     if title:
