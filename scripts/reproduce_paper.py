@@ -170,14 +170,9 @@ def figures(cases: dict, out: Path) -> None:
 
 def damper_curve_figure(result, out: Path) -> None:
     """Force-velocity path of the nonlinear damper during the bump (its asymmetry)."""
-    import matplotlib
+    from shockid.plotting import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from shockid.plotting import save_figure
-
-    fig, ax = plt.subplots(figsize=(6, 4.2))
+    fig, ax = pyplot().subplots(figsize=(6, 4.2))
     ax.plot(result["damper_velocity"], result["damper_force"] / 1e3)
     ax.set_xlabel("stroke velocity [m/s] (compression +)")
     ax.set_ylabel("damper force [kN] (compression +)")

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no screen)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,7 +23,7 @@ def save_figure(fig, path: Path) -> Path:
 
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return atomic_write_bytes(Path(path), buffer.getvalue())
 
 
@@ -32,7 +33,7 @@ def plot_rig_tests(curves, path: Path, title: str = "") -> Path:
     ``curves`` is a list of ``(label, displacement [m], velocity [m/s], force [N])``; forces are
     compression-positive.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_x, ax_v) = plt.subplots(1, 2, figsize=(11, 4.2))
     for label, x, v, f in curves:
         ax_x.plot(x * 1e3, f / 1e3, label=label)
@@ -51,7 +52,7 @@ def plot_rig_tests(curves, path: Path, title: str = "") -> Path:
 
 def plot_velocity_sweep(velocity, compression, rebound, path: Path, title: str = "") -> Path:
     """Peak force against peak velocity, compression and rebound, as a dyno reports it."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     ax.plot(velocity, compression, "o-", label="compression")
     ax.plot(velocity, rebound, "s-", label="rebound")

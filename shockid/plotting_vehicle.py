@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .plotting import _pyplot, save_figure
+from .plotting import pyplot, save_figure
 
 
 def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None) -> Path:
     """Displacement histories: ``curves`` is a list of ``(label, time [s], displacement [m])``, each
     optionally with a fourth item, a dict of matplotlib line options;
     ``road`` an optional ``(time, height)`` drawn dashed (seed Figs 9-12); ``xlim`` a time range [s]."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))  # the legend goes to the right, outside the axes
     if road is not None:
         ax.plot(road[0], road[1] * 100, "k--", lw=1, label="road")
@@ -30,7 +30,7 @@ def plot_displacements(curves, path: Path, title: str = "", road=None, xlim=None
 
 def plot_ride(result, path: Path, title: str = "") -> Path:
     """Body acceleration, suspension travel and tyre load over static load against time."""
-    plt = _pyplot()
+    plt = pyplot()
     s, t = result.signals, result.time
     fig, axes = plt.subplots(3, 1, figsize=(7.5, 7), sharex=True)
     axes[0].plot(t, s["sprung_acceleration"])

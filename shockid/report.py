@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .io_utils import atomic_write_text
-from .plotting import _pyplot, save_figure
+from .plotting import pyplot, save_figure
 
 
 def _fmt(value: float) -> str:
@@ -18,7 +18,7 @@ def _fmt(value: float) -> str:
 
 def plot_test(test, path: Path) -> Path:
     """Measured samples vs the model's force-displacement and force-velocity loops of one test."""
-    plt = _pyplot()
+    plt = pyplot()
     order = np.argsort(test.phase)
     angle = 2 * np.pi * test.phase[order]  # the model ran on the ideal sine fitted to the stroke
     ideal_x = test.amplitude * np.sin(angle) * 1e3
@@ -37,7 +37,7 @@ def plot_test(test, path: Path) -> Path:
 
 
 def _plot_residuals(tests, path: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     for test in tests:
         ax.plot(test.phase, test.model_force - test.measured_force, ".", ms=2, label=test.name)
@@ -49,7 +49,7 @@ def _plot_residuals(tests, path: Path) -> Path:
 
 
 def _plot_correlation(names, correlation, path: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     n = len(names)
     fig, ax = plt.subplots(figsize=(1.0 + 0.7 * n, 0.6 + 0.6 * n))
     image = ax.imshow(correlation, vmin=-1, vmax=1, cmap="RdBu_r")
