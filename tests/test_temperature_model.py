@@ -239,7 +239,8 @@ def test_stack_diameters_are_checked():
     valve = default_parameters().rebound_valve
     with pytest.raises(ParameterError, match="stack_diameters holds 2 diameters"):
         replace(default_parameters(), rebound_valve=replace(valve, stack_diameters=(21e-3, 20e-3)))
-    with pytest.raises(ParameterError, match="crossover"):
+    with pytest.raises(ParameterError, match=r"stack_diameters\[2\] = 20 mm is larger .*write a crossover stack "
+                                              r"with rebound_valve\.crossover_diameter"):
         replace(default_parameters(), rebound_valve=replace(valve, stack_diameters=(21e-3, 18e-3, 20e-3, 17e-3,
                                                                                     16e-3, 15e-3)))
     with pytest.raises(ParameterError, match="membrane"):

@@ -98,7 +98,11 @@ class Valve:
     Shims (docs/shims.md): ``stack_diameters`` gives each shim's outer diameter, face first,
     non-increasing, the first at the seat (``2 outer_radius``): a tapered stack, solved as a stepped
     plate in full contact; empty = every shim at the seat diameter. ``membrane`` blends the linear
-    plate (0) with the large-deflection law (1: membrane stiffening, cubic). ``bleed_length`` (one
+    plate (0) with the large-deflection law (1: membrane stiffening, cubic). A crossover stack adds,
+    behind the face stack, a crossover shim (``crossover_diameter``, ``crossover_thickness``: one
+    entry each, the gap that closes) and the ramp shims behind it (``ramp_stack`` thicknesses and
+    ``ramp_diameters``, ramp shim first): the stack stiffens when the gap closes
+    (:func:`shockid.physics.stack.crossover_stack_deflection`); all four empty = no crossover. ``bleed_length`` (one
     value, or empty): the fixed bleed is a round passage of that length, Hagen-Poiseuille in series
     with its sharp entry, in parallel with the whole valve path; empty = a sharp hole in the path.
     """
@@ -120,6 +124,14 @@ class Valve:
                             doc="0: linear plate, 1: large deflection (membrane stiffening)")
     bleed_length: tuple[float, ...] = param((), "m", 0.0, 0.1, log=False, allow_empty=True,
                                             doc="length of the fixed bleed as a long passage (empty: a sharp hole)")
+    crossover_diameter: tuple[float, ...] = param((), "m", 2e-4, 0.12, allow_empty=True,
+                                                  doc="outer diameter of the crossover shim (empty: no crossover)")
+    crossover_thickness: tuple[float, ...] = param((), "m", 1e-6, 5e-3, allow_empty=True,
+                                                   doc="thickness of the crossover shim: the gap that closes")
+    ramp_stack: tuple[float, ...] = param((), "m", 1e-6, 5e-3, allow_empty=True,
+                                          doc="thicknesses of the shims behind the crossover, ramp shim first")
+    ramp_diameters: tuple[float, ...] = param((), "m", 2e-4, 0.12, allow_empty=True,
+                                              doc="outer diameter of each ramp shim, ramp shim first")
 
     def check(self, prefix: str) -> None:
         if self.clamp_radius >= self.outer_radius:
@@ -135,6 +147,10 @@ class Valve:
                                  f"covers 0 to {len(self.click_table) - 1} clicks")
 
     def _check_shims(self, prefix: str) -> None:
+        self._check_stack_diameters(prefix)
+        self._check_crossover(prefix)
+
+    def _check_stack_diameters(self, prefix: str) -> None:
         d = self.stack_diameters
         if not d:
             return
@@ -150,11 +166,47 @@ class Valve:
         for i in range(1, len(d)):
             if d[i] > d[i - 1]:
                 raise ParameterError(f"{prefix}stack_diameters[{i}] = {d[i] * 1e3:g} mm is larger than the shim in "
-                                     f"front of it ({d[i - 1] * 1e3:g} mm): crossover stacks are not supported "
-                                     "in the damper model yet (docs/shims.md)")
+                                     f"front of it ({d[i - 1] * 1e3:g} mm): write a crossover stack with {prefix}crossover_diameter, "
+                                     f"{prefix}crossover_thickness, {prefix}ramp_stack and {prefix}ramp_diameters "
+                                     "(docs/shims.md)")
             if d[i] <= 2 * self.clamp_radius:
                 raise ParameterError(f"{prefix}stack_diameters[{i}] = {d[i] * 1e3:g} mm must exceed the clamp "
                                      f"diameter {2e3 * self.clamp_radius:g} mm")
+
+    def _check_crossover(self, prefix: str) -> None:
+        diameter, thickness, ramp, ramp_d = (self.crossover_diameter, self.crossover_thickness, self.ramp_stack,
+                                             self.ramp_diameters)
+        if not (diameter or thickness or ramp or ramp_d):
+            return
+        for name, value in (("crossover_diameter", diameter), ("crossover_thickness", thickness)):
+            if len(value) != 1:
+                raise ParameterError(f"{prefix}{name} holds {len(value)} values: a crossover stack needs one "
+                                     f"{prefix}crossover_diameter and one {prefix}crossover_thickness "
+                                     "(or neither, and no ramp shims)")
+        if not ramp:
+            raise ParameterError(f"{prefix}ramp_stack is empty: a crossover needs at least one ramp shim behind it")
+        if len(ramp_d) != len(ramp):
+            raise ParameterError(f"{prefix}ramp_diameters holds {len(ramp_d)} diameters for the {len(ramp)} "
+                                 f"shims of {prefix}ramp_stack (one per ramp shim, ramp shim first)")
+        if self.membrane > 0:
+            raise ParameterError(f"{prefix}membrane = {self.membrane:g} with a crossover: a crossover stack is solved "
+                                 "as a linear plate only (docs/shims.md); set membrane = 0")
+        cross = diameter[0]
+        if cross <= 2 * self.clamp_radius:
+            raise ParameterError(f"{prefix}crossover_diameter[0] = {cross * 1e3:g} mm must exceed the clamp "
+                                 f"diameter {2e3 * self.clamp_radius:g} mm")
+        face = min(self.stack_diameters) if self.stack_diameters else 2 * self.outer_radius
+        for i, d in enumerate(ramp_d):
+            if d <= cross:
+                raise ParameterError(f"{prefix}ramp_diameters[{i}] = {d * 1e3:g} mm must be larger than "
+                                     f"{prefix}crossover_diameter[0] = {cross * 1e3:g} mm (the gap is the crossover "
+                                     "shim's thickness between the face stack and the ramp shims)")
+            if i and d > ramp_d[i - 1]:
+                raise ParameterError(f"{prefix}ramp_diameters[{i}] = {d * 1e3:g} mm is larger than the ramp shim "
+                                     f"in front of it ({ramp_d[i - 1] * 1e3:g} mm): ramp diameters must not increase")
+            if d > face * (1 + 1e-9):
+                raise ParameterError(f"{prefix}ramp_diameters[{i}] = {d * 1e3:g} mm is larger than the smallest "
+                                     f"face shim ({face * 1e3:g} mm): ramp shims must not reach beyond the face stack")
 
 
 @dataclass(frozen=True)

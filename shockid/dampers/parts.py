@@ -21,7 +21,7 @@ from shockid.physics.oil import effective_bulk_modulus, oil_density
 from shockid.physics.orifice import parallel_area, series_area
 from shockid.physics.plate_large import large_edge_deflection
 from shockid.physics.smooth import clip, exp, one_way_switch, smooth_max0, smooth_ramp
-from shockid.physics.stack import stack_deflection
+from shockid.physics.stack import crossover_stack_deflection, stack_deflection
 from shockid.physics.viscosity import bulk_modulus_at, dynamic_viscosity, kinematic_viscosity, oil_density_at
 
 
@@ -72,18 +72,39 @@ def piston_areas(p) -> tuple:
     return math.pi / 4 * p["geometry.bore"] ** 2, math.pi / 4 * p["geometry.rod"] ** 2
 
 
+def face_stack(p, valve: str) -> list:
+    """``[(outer radius [m], thickness [m])]`` of ``valve``'s face stack (``stack``), face shim first:
+    at ``stack_diameters``, or every shim at the seat radius ``outer_radius`` when none are given."""
+    thicknesses, diameters = p.items(f"{valve}.stack"), p.items(f"{valve}.stack_diameters")
+    if diameters:
+        return [(d / 2, t) for d, t in zip(diameters, thicknesses)]
+    return [(p[f"{valve}.outer_radius"], t) for t in thicknesses]
+
+
+def has_crossover(p, valve: str) -> bool:
+    """Whether ``valve``'s stack has a crossover gap (decided by the structure: ``crossover_diameter`` given)."""
+    return bool(p.items(f"{valve}.crossover_diameter"))
+
+
 def disc_deflection(p, valve: str, pressure):
     """Face-edge deflection [m] of ``valve``'s stack under a uniform ``pressure`` [Pa].
 
-    A tapered stack (``stack_diameters`` given) is the stepped plate of :mod:`shockid.physics.stack`
-    (linear, full contact); a stack at the seat diameter blends the linear plate with the
-    large-deflection law by ``membrane`` (0: linear, the seed's; 1: membrane stiffening).
+    A crossover stack (``crossover_diameter`` given) is the face stack, the crossover gap and the
+    ramp shims of :func:`shockid.physics.stack.crossover_stack_deflection` (linear; the knee rounded
+    over ``smoothing.switch_pressure``, the width of the valves' one-way switch). A tapered stack
+    (``stack_diameters`` given) is the stepped plate of :mod:`shockid.physics.stack` (linear, full
+    contact); a stack at the seat diameter blends the linear plate with the large-deflection law by
+    ``membrane`` (0: linear, the seed's; 1: membrane stiffening).
     """
     nu, modulus = p["shim_material.poisson_ratio"], p["shim_material.youngs_modulus"]
     a, b, thicknesses = p[f"{valve}.outer_radius"], p[f"{valve}.clamp_radius"], p.items(f"{valve}.stack")
-    diameters = p.items(f"{valve}.stack_diameters")
-    if diameters:
-        return stack_deflection(pressure, b, [(d / 2, t) for d, t in zip(diameters, thicknesses)], modulus, nu)
+    if has_crossover(p, valve):
+        crossover = (p.items(f"{valve}.crossover_diameter")[0] / 2, p.items(f"{valve}.crossover_thickness")[0])
+        rear = [(d / 2, t) for d, t in zip(p.items(f"{valve}.ramp_diameters"), p.items(f"{valve}.ramp_stack"))]
+        return crossover_stack_deflection(pressure, b, face_stack(p, valve), crossover, rear, modulus, nu,
+                                          p["smoothing.switch_pressure"])
+    if p.items(f"{valve}.stack_diameters"):
+        return stack_deflection(pressure, b, face_stack(p, valve), modulus, nu)
     linear = edge_deflection(pressure, a, b, stack_rigidity(modulus, nu, thicknesses), nu)
     large = large_edge_deflection(pressure, a, b, thicknesses, modulus, nu)
     return linear + p[f"{valve}.membrane"] * (large - linear)

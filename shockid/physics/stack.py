@@ -98,17 +98,16 @@ def stack_deflection(pressure, clamp_radius, shims, youngs_modulus, nu):
     return pressure * stack_compliance(clamp_radius, shims, youngs_modulus, nu)
 
 
-def crossover_stack_deflection(pressure, clamp_radius, front, crossover, rear, youngs_modulus, nu, width):
-    """Face-edge deflection [m] of a stack with a crossover gap, stiffening when the gap closes.
+def crossover_law(clamp_radius, front, crossover, rear, youngs_modulus, nu):
+    """``(c_pre [m/Pa], c_post [m/Pa], contact pressure q* [Pa])`` of a stack with a crossover gap.
 
     ``front`` (face shims), ``crossover`` ``(radius, thickness)`` and ``rear`` (ramp shim first),
     each ``(outer_radius, thickness)``, radii non-increasing within ``front`` and ``rear``,
     ``crossover radius < every rear radius <= every front radius``. Before contact the rear shims
-    bend with the stack only inside the crossover radius ``a_c`` (they carry on straight beyond);
-    the clearance ``t_c`` at the ramp shim's radius ``a_r`` closes at the pressure
-    ``q* = t_c / (w(a_r) - w(a_c) - w'(a_c) (a_r - a_c))`` per unit pressure; after it the whole
-    stack bends in contact. ``w = c_pre q - (c_pre - c_post) smooth_max0(q - q*, width)``,
-    ``width`` [Pa] the smoothing of the transition.
+    bend with the stack only inside the crossover radius ``a_c`` (they carry on straight beyond):
+    the face-edge compliance is ``c_pre``. The clearance ``t_c`` at the ramp shim's radius ``a_r``
+    closes at ``q* = t_c / (w(a_r) - w(a_c) - w'(a_c) (a_r - a_c))`` per unit pressure; after it
+    the whole stack bends in contact, compliance ``c_post``. Radii and thicknesses may be CasADi symbols.
     """
     a_c, t_c = crossover
     a_r = rear[0][0]
@@ -121,10 +120,23 @@ def crossover_stack_deflection(pressure, clamp_radius, front, crossover, rear, y
     w_c, slope_c = _deflection_and_slope(rings, ring_out[len(rear)])  # ring ending at a_c
     w_r = _deflection_at(rings, a_r / face)
     opening = (w_r - w_c - slope_c * (a_r - a_c) / face) * face ** 4
-    contact_pressure = t_c / opening
     c_pre = w_face * face ** 4
     c_post = stack_compliance(clamp_radius, list(front) + list(rear) + [crossover], youngs_modulus, nu)
-    return c_pre * pressure - (c_pre - c_post) * smooth_max0(pressure - contact_pressure, width)
+    return c_pre, c_post, t_c / opening
+
+
+def crossover_stack_deflection(pressure, clamp_radius, front, crossover, rear, youngs_modulus, nu, width):
+    """Face-edge deflection [m] of a stack with a crossover gap, stiffening when the gap closes.
+
+    The stack of :func:`crossover_law`: ``w = c_pre q - (c_pre - c_post) [s(q - q*) - s(-q*)]``,
+    ``s = smooth_max0(., width)``, ``width`` [Pa] the smoothing of the transition. The ``s(-q*)``
+    term makes ``w(0) = 0`` exactly; the law departs from the sharp knee by at most
+    ``(c_pre - c_post) width / 2`` (at ``q = q*``), and by ``(c_pre - c_post) width^2 / (4 |q - q*|)``
+    away from it.
+    """
+    c_pre, c_post, contact_pressure = crossover_law(clamp_radius, front, crossover, rear, youngs_modulus, nu)
+    closing = smooth_max0(pressure - contact_pressure, width) - smooth_max0(-contact_pressure, width)
+    return c_pre * pressure - (c_pre - c_post) * closing
 
 
 def _deflection_at(rings, x):
