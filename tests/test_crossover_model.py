@@ -99,6 +99,33 @@ def test_a_wide_gap_is_the_pre_contact_stack_and_a_closed_gap_the_full_contact_s
     assert law(closed)(0.0)[0] == 0.0
 
 
+def test_the_law_takes_every_radius_and_thickness_as_a_symbol():
+    """With the whole parameter vector symbolic the deflection equals the numeric law, and its
+    gradient over the parameters is finite and matches central differences."""
+    parameters = with_crossover()
+    flat = flatten(parameters)
+    p = ca.SX.sym("p", len(flat))
+    w = disc_deflection(ParameterView(tuple(flat), p), VALVE, 8e5)
+    f = ca.Function("w", [p], [w, ca.gradient(w, p)])
+    vector = np.array(list(flat.values()))
+    value, gradient = (np.array(x).ravel() for x in f(vector))
+    b, front, cross, rear, e, nu = shims_of(parameters)
+    width = parameters.smoothing.switch_pressure
+    assert value[0] == pytest.approx(stack.crossover_stack_deflection(8e5, b, front, cross, rear, e, nu, width),
+                                     rel=1e-12)
+    assert np.all(np.isfinite(gradient))
+    names = list(flat)
+    for name in (f"{VALVE}.crossover_thickness[0]", f"{VALVE}.crossover_diameter[0]", f"{VALVE}.ramp_stack[0]",
+                 f"{VALVE}.ramp_diameters[0]", f"{VALVE}.stack[1]", f"{VALVE}.clamp_radius"):
+        i, step = names.index(name), 1e-6 * vector[names.index(name)]
+        shifted = [vector.copy(), vector.copy()]
+        shifted[0][i] += step
+        shifted[1][i] -= step
+        central = (float(f(shifted[0])[0]) - float(f(shifted[1])[0])) / (2 * step)
+        assert gradient[i] == pytest.approx(central, rel=1e-5), name
+    assert gradient[names.index(f"{VALVE}.crossover_thickness[0]")] > 0  # a wider gap closes later: more lift
+
+
 def test_the_lift_has_a_smooth_knee_where_the_gap_closes():
     """d lift / d dp falls from ``c_pre`` to ``c_post`` (times the loading factor) across the contact
     pressure, passes their mean exactly at it, and stays finite and continuous (CVODES needs it)."""

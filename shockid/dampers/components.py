@@ -166,9 +166,9 @@ class Valve:
         for i in range(1, len(d)):
             if d[i] > d[i - 1]:
                 raise ParameterError(f"{prefix}stack_diameters[{i}] = {d[i] * 1e3:g} mm is larger than the shim in "
-                                     f"front of it ({d[i - 1] * 1e3:g} mm): write a crossover stack with {prefix}crossover_diameter, "
-                                     f"{prefix}crossover_thickness, {prefix}ramp_stack and {prefix}ramp_diameters "
-                                     "(docs/shims.md)")
+                                     f"front of it ({d[i - 1] * 1e3:g} mm): write a crossover stack with "
+                                     f"{prefix}crossover_diameter, {prefix}crossover_thickness, {prefix}ramp_stack "
+                                     f"and {prefix}ramp_diameters (docs/shims.md)")
             if d[i] <= 2 * self.clamp_radius:
                 raise ParameterError(f"{prefix}stack_diameters[{i}] = {d[i] * 1e3:g} mm must exceed the clamp "
                                      f"diameter {2e3 * self.clamp_radius:g} mm")
@@ -189,8 +189,8 @@ class Valve:
             raise ParameterError(f"{prefix}ramp_diameters holds {len(ramp_d)} diameters for the {len(ramp)} "
                                  f"shims of {prefix}ramp_stack (one per ramp shim, ramp shim first)")
         if self.membrane > 0:
-            raise ParameterError(f"{prefix}membrane = {self.membrane:g} with a crossover: a crossover stack is solved "
-                                 "as a linear plate only (docs/shims.md); set membrane = 0")
+            raise ParameterError(f"{prefix}membrane = {self.membrane:g} with a crossover: a crossover stack is "
+                                 "solved as a linear plate only (docs/shims.md); set membrane = 0")
         cross = diameter[0]
         if cross <= 2 * self.clamp_radius:
             raise ParameterError(f"{prefix}crossover_diameter[0] = {cross * 1e3:g} mm must exceed the clamp "
@@ -206,7 +206,8 @@ class Valve:
                                      f"in front of it ({ramp_d[i - 1] * 1e3:g} mm): ramp diameters must not increase")
             if d > face * (1 + 1e-9):
                 raise ParameterError(f"{prefix}ramp_diameters[{i}] = {d * 1e3:g} mm is larger than the smallest "
-                                     f"face shim ({face * 1e3:g} mm): ramp shims must not reach beyond the face stack")
+                                     f"face shim ({face * 1e3:g} mm): ramp shims must not reach beyond the face "
+                                     "stack")
 
 
 @dataclass(frozen=True)
