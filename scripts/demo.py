@@ -1,7 +1,8 @@
 """Main job on the shipped data: identify the reference damper from its rig files (``make demo``).
 
 Fits ``measurements/reference_damper/`` (six 50 mm sine tests, 1-6 Hz, and a seven-point dyno
-velocity sweep) with shockid's default free parameters plus the load-cell offset, writes the
+velocity sweep) with shockid's default free parameters plus the load-cell offset, each test at the
+oil temperature of its file's channel (as ``shockid fit`` does by default), writes the
 identified model, the report and its plots to ``results/reference_damper/``, and prints the fitted
 values beside the documented truth. Takes about 20-30 s on two cores.
 """
@@ -22,6 +23,7 @@ from shockid.fitting.model_file import IdentifiedModel
 from shockid.core.params import flatten, load
 from shockid.fitting.report import write_report
 from shockid.rigdata.reader import read_rig_series
+from shockid.rigdata.temperature import with_measured_temperature
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "measurements" / "reference_damper"
@@ -50,8 +52,10 @@ def comparison_table(result, truth: TwinTubeParameters) -> str:
 def main() -> int:
     start = time.perf_counter()
     measurements = read_rig_series(DATA)
-    loops = loops_from_measurements(measurements)
-    problem = FitProblem(loops, free=(*TwinTubeDamper.default_free, FORCE_OFFSET))
+    tests = with_measured_temperature(measurements, [{} for _ in measurements], [1.0] * len(measurements))
+    loops = loops_from_measurements([t.measurement for t in tests])
+    problem = FitProblem(loops, free=(*TwinTubeDamper.default_free, FORCE_OFFSET),
+                         conditions=[t.conditions for t in tests])
     print(f"fitting {len(problem.free)} parameters to {len(loops)} rig tests in {DATA.relative_to(ROOT)} ...")
     result = fit(problem)
     IdentifiedModel.from_fit(result).save(OUT / "model.json")

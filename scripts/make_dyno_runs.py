@@ -85,13 +85,24 @@ class RigExport:
     start: datetime = datetime(2026, 3, 14, 10, 0, 0)
 
 
-def simulate(test: DynoTest, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Time [s], displacement [m], force [N] (compression-positive) at 300 Hz, and the frequency [Hz]."""
+def oil_temperature(index: int, time, rig: "RigExport"):
+    """The temperature channel [degC] of run ``index`` at ``time`` [s]: each run starts 0.4 C warmer
+    than the one before and warms by 0.05 C/s."""
+    return rig.temperature_start + 0.4 * index + 0.05 * time
+
+
+def simulate(test: DynoTest, index: int, truth, rig: "RigExport") -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Time [s], displacement [m], force [N] (compression-positive) at 300 Hz, and the frequency [Hz].
+
+    The damper is held at the mean of the temperature channel over the kept cycles (1 to the last),
+    the temperature a fit at the measured temperature gives the run."""
     samples = int(round(SAMPLE_RATE * 2 * np.pi * AMPLITUDE / test.velocity))  # per cycle
     frequency = SAMPLE_RATE / samples
+    kept_mean_time = (1 + CYCLES) / 2 / frequency
     parameters = with_values(truth, {"gas.charge_pressure": test.charge_psi * PSI,
                                      "rebound_valve.clicks": test.rebound_clicks,
-                                     "compression_valve.clicks": test.compression_clicks})
+                                     "compression_valve.clicks": test.compression_clicks,
+                                     "thermal.temperature": 273.15 + oil_temperature(index, kept_mean_time, rig)})
     result = DamperRig(parameters, SOLVER).sine(AMPLITUDE, frequency, cycles=CYCLES, points_per_cycle=samples,
                                                 discard_cycles=0)
     return result.time, result.displacement, result.force, frequency
@@ -100,12 +111,12 @@ def simulate(test: DynoTest, truth) -> tuple[np.ndarray, np.ndarray, np.ndarray,
 def export(test: DynoTest, index: int, truth, rig: RigExport) -> str:
     """The CSV text of one run as the dyno writes it."""
     rng = np.random.default_rng(SEED + index)
-    time, x, force, frequency = simulate(test, truth)
+    time, x, force, frequency = simulate(test, index, truth, rig)
     extension_force = -force + rig.force_noise * rng.standard_normal(force.size)
     cell = (-extension_force if test.reversed_load_cell else extension_force) + rig.force_offsets[test.session - 1]
     cell = np.round(cell / rig.force_step) * rig.force_step
     position = rig.position_offset - x + rig.displacement_noise * rng.standard_normal(x.size)
-    temperature = rig.temperature_start + 0.4 * index + 0.05 * time
+    temperature = oil_temperature(index, time, rig)
     start = rig.start + timedelta(minutes=5 * index)
     lines = [f"# FSAE dyno export, session {test.session}, run {test.name}",
              f"# {frequency:.5f} Hz sine, {2 * AMPLITUDE * 1e3:g} mm stroke, gas {test.charge_psi:g} psi, "

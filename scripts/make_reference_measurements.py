@@ -24,8 +24,13 @@ from shockid.simulation.settings import SolverSettings
 
 OUT = Path(__file__).resolve().parent.parent / "measurements" / "reference_damper"
 SEED = 20251114
+CYCLES = 3  # per test; the first is the start-up cycle
+OIL_TEMPERATURE_START = 24.0  # degC at the start of every test
+OIL_TEMPERATURE_RISE = 0.15  # degC per cycle
 _DEFAULT = default_parameters()
 TRUE_CHANGES = {
+    # K: the temperature the channel shows over the kept cycles (their mean), held in the simulation
+    "thermal.temperature": 273.15 + OIL_TEMPERATURE_START + OIL_TEMPERATURE_RISE * (1 + CYCLES) / 2,
     "rebound_valve.stack": tuple(1.1 * t for t in _DEFAULT.rebound_valve.stack),  # 10 % thicker shims
     "rebound_valve.bleed_area": 3e-7,  # m^2, default 2e-7
     "compression_valve.bleed_area": 1.5e-7,  # m^2, default 2e-7
@@ -36,7 +41,6 @@ SINE_AMPLITUDE = 0.05  # m
 SINE_FREQUENCIES = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)  # Hz
 SWEEP_STROKE = 0.05  # m peak to peak
 SWEEP_VELOCITIES = (0.05, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5)  # m/s peak
-CYCLES = 3  # per test; the first is the start-up cycle
 SAMPLES_PER_CYCLE = 256  # the rig samples on a crank-angle encoder
 FINE_POINTS_PER_CYCLE = 4096  # simulation grid, interpolated (PCHIP) to the sample instants
 # tolerances far below the 0.5 N quantisation, so that a change in how the rig integrates (not in
@@ -55,8 +59,8 @@ class RigExport:
     force_step: float = 0.5  # N, quantisation (16 bit over +-16 kN)
     force_offset: float = 8.0  # N, load-cell zero offset
     jitter: float = 0.01  # RMS sample-time jitter as a share of the sample interval
-    temperature_start: float = 24.0  # degC
-    temperature_rise_per_cycle: float = 0.15  # degC
+    temperature_start: float = OIL_TEMPERATURE_START  # degC
+    temperature_rise_per_cycle: float = OIL_TEMPERATURE_RISE  # degC
     lvdt_volts_per_m: float = 50.0  # V/m, raw channel the reader must ignore
 
 

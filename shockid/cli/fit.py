@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 
@@ -27,15 +27,28 @@ def add_test_options(p) -> None:
 def _add_data_options(p) -> None:
     add_test_options(p)
     p.add_argument("--json", action="store_true", help="print a machine-readable summary on stdout")
-    p.add_argument("--temperature", metavar="T",
-                   help="oil and gas temperature of the tests, e.g. 60C (held fixed as thermal.temperature)")
+    p.add_argument("--temperature", metavar="T|measured|model",
+                   help="oil and gas temperature of the tests: a value, e.g. 60C (held fixed as "
+                        "thermal.temperature); measured: every file's temperature channel; model: the "
+                        "parameter set's. Default: the channel of each file that has one (its mean over "
+                        "the kept cycles), else the parameter set's; a plan's set wins")
+    p.add_argument("--temperature-span", metavar="K", type=float, default=None,
+                   help="a test whose kept cycles warm by more than K kelvin (default 2) is fitted as runs "
+                        "of cycles spanning at most K, each at its own measured temperature")
+
+
+def _measured_temperature_mode(args) -> str:
+    """How the files' temperature channels are used (:func:`shockid.rigdata.temperature.with_measured_temperature`)."""
+    if args.temperature is None:
+        return "auto"
+    return {"measured": "measured", "model": "off"}.get(args.temperature.strip().lower(), "off")
 
 
 def _temperature_assignment(args) -> dict:
-    """``{"thermal.temperature": T [K]}`` from ``--temperature``, or nothing."""
+    """``{"thermal.temperature": T [K]}`` from a value of ``--temperature``, or nothing."""
     from shockid.core.units import parse_quantity
 
-    if args.temperature is None:
+    if (args.temperature or "").strip().lower() in ("", "measured", "model"):
         return {}
     return {"thermal.temperature": parse_quantity(args.temperature, "temperature", "--temperature")}
 
@@ -114,8 +127,12 @@ def read_measurements(args, plan):
 
 
 def _read_tests(args, parameters, plan, weights: str | None = None, reduce_above="default") -> Tests:
+    """The tests of ``args``, each at its measured temperature unless told otherwise (a warming file
+    becomes several tests, named with their cycles)."""
     from shockid.core.errors import InputError
     from shockid.fitting.loops import REDUCE_ABOVE, loops_from_measurements
+    from shockid.core.params import flatten
+    from shockid.rigdata.temperature import TEMPERATURE_SPAN, with_measured_temperature
 
     measurements = read_measurements(args, plan)
     for m in measurements:
@@ -131,9 +148,15 @@ def _read_tests(args, parameters, plan, weights: str | None = None, reduce_above
             raise InputError(f"--weights: {len(values)} weights for {len(measurements)} tests "
                              f"({', '.join(m.source for m in measurements)})")
     reduce = REDUCE_ABOVE if reduce_above == "default" else reduce_above
-    loops = loops_from_measurements(measurements, values, reduce_above=reduce)
-    conditions = [dict(t.set) for t in plan.tests] if plan is not None else [{} for _ in loops]
-    return Tests(measurements, loops, conditions, plan)
+    conditions = [dict(t.set) for t in plan.tests] if plan is not None else [{} for _ in measurements]
+    span = TEMPERATURE_SPAN if args.temperature_span is None else args.temperature_span
+    thermal_state = "thermal_mass.heat_capacity" in flatten(parameters)  # the model's own temperature
+    mode = "off" if thermal_state else _measured_temperature_mode(args)
+    tests = with_measured_temperature(measurements, conditions, values or [1.0] * len(measurements), mode, span)
+    measurements = [t.measurement for t in tests]
+    loops = loops_from_measurements(measurements, [t.weight for t in tests], reduce_above=reduce)
+    loops = [replace(loop, name=f"{loop.name} [{t.label}]") if t.label else loop for loop, t in zip(loops, tests)]
+    return Tests(measurements, loops, [t.conditions for t in tests], plan)
 
 
 def parse_priors(texts: list[str], parameters) -> dict:

@@ -204,10 +204,12 @@ class FitResult:
 
     def summary(self) -> dict:
         """The JSON summary of ``shockid fit --json``."""
+        conditions = self.problem.conditions if self.problem is not None else [{} for _ in self.tests]
         return {
             "status": self.status,
             "parameters": {name: e.as_dict() for name, e in self.estimates.items()},
-            "tests": [t.as_dict() for t in self.tests],
+            "tests": [{**t.as_dict(), "name": t.name, "conditions": known}
+                      for t, known in zip(self.tests, conditions)],
             "wall_time_s": self.wall_time_s,
             "iterations": self.iterations,
             "method": self.method,
