@@ -103,3 +103,28 @@ def test_nlp_is_a_fit_method():
     loops = _cvodes_loops(truth, points=32)[:1]
     result = fit(FitProblem(loops, initial=truth, free=("gas.charge_pressure",)), method="nlp", max_iterations=3)
     assert result.method == "nlp" and np.isfinite(result.estimates["gas.charge_pressure"].stderr)
+
+
+def test_known_conditions_and_priors_reach_the_same_optimum_as_trf():
+    """Two tests at different known temperatures and a prior on the bleed: the NLP reads each
+    test's conditions and the prior's row as trf does (estimates within a fifth of trf's errors)."""
+    truth = _truth()
+    temperatures = (293.15, 333.15)
+    loops = [_cvodes_loops(with_values(truth, {"thermal.temperature": t}), noise=0.01, seed=5)[i]
+             for i, t in enumerate(temperatures)]
+    problem = FitProblem(loops, initial=_start(truth), free=FREE,
+                         conditions=[{"thermal.temperature": t} for t in temperatures],
+                         priors={"rebound_valve.bleed_area": (3.1e-7, 0.1e-7)})
+    trf = fit(problem, method="trf")
+    nlp, _ = _solve(problem)
+    assert nlp.converged, nlp.message
+    for name, estimate in trf.estimates.items():
+        assert abs(nlp.estimates[name].value - estimate.value) < 0.2 * estimate.stderr, name
+        assert nlp.estimates[name].stderr == pytest.approx(estimate.stderr, rel=0.1), name
+
+
+def test_no_cavitation_is_an_nlp_option_on_the_command_line(capsys):
+    from shockid.cli.main import main
+
+    assert main(["fit", "nothing.csv", "--no-cavitation"]) == 2
+    assert "--method nlp" in capsys.readouterr().err

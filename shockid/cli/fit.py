@@ -72,6 +72,9 @@ def register(sub) -> None:
                                                        "the bundled damper of its topology)")
     p.add_argument("--method", choices=("trf", "ipopt", "nlp"), default="trf",
                    help="trf: trust-region least squares (default); ipopt: IPOPT with Gauss-Newton Hessian")
+    p.add_argument("--no-cavitation", action="store_true",
+                   help="nlp only: keep every chamber pressure above the oil's vapour pressure at every sample "
+                        "(a binding constraint is reported)")
     p.add_argument("--multistart", type=int, default=0, help="extra seeded starts within +-30 %%")
     p.add_argument("--shim-catalogue", nargs="?", const="bundled", metavar="SHIMS.toml",
                    help="list the stacks of this catalogue (default: the bundled stock) consistent with each "
@@ -207,12 +210,16 @@ def _initial_parameters(args, plan_path):
 
 def run_fit(args: argparse.Namespace) -> int:
     from shockid.cli.common import print_json
+    from shockid.core.errors import InputError
     from shockid.core.params import parse_assignments, with_values
     from shockid.fitting.free import FORCE_OFFSET
     from shockid.fitting.model_file import IdentifiedModel
     from shockid.fitting.problem import FitProblem, fit
     from shockid.fitting.report import write_report
 
+    if args.no_cavitation and args.method != "nlp":
+        raise InputError("--no-cavitation is a constraint of the periodic NLP: use it with --method nlp")
+    cavitation = {"no_cavitation": True} if args.no_cavitation else {}
     initial, plan = _initial_parameters(args, args.plan)
     tests = _read_tests(args, initial, plan, args.weights)
     fixed = {**parse_assignments(args.fix, initial), **_temperature_assignment(args)}
@@ -246,10 +253,10 @@ def run_fit(args: argparse.Namespace) -> int:
 
         theta0 = start_theta(problem, identifiability["start"])
         result, restarts = fit_with_restarts(problem, theta0, multistart=max(args.multistart, 4),
-                                             method=args.method, progress=progress)
+                                             method=args.method, progress=progress, **cavitation)
         result.identifiability = {**identifiability, "restarts": restarts}
     else:
-        result = fit(problem, method=args.method, multistart=args.multistart, progress=progress)
+        result = fit(problem, method=args.method, multistart=args.multistart, progress=progress, **cavitation)
     result.identifiability = {**(result.identifiability or {}), **_geometry_records(result, args.shim_catalogue)}
     out = Path(args.out)
     IdentifiedModel.from_fit(result, plan=str(plan.path) if plan is not None else "").save(out / "model.json")

@@ -20,7 +20,7 @@ Constraints, per test:
   outer_radius`` of every valve whose radii are free.
 
 The residuals are those of :class:`shockid.fitting.problem.FitProblem` (per-test weights, log
-scaled free parameters, the load-cell offset). IPOPT solves it with the exact constraint Jacobian
+scaled free parameters, the load-cell offset, each test's known conditions, the priors' rows). IPOPT solves it with the exact constraint Jacobian
 (CasADi AD), MUMPS and the Gauss-Newton Hessian ``J_r^T J_r`` of the cost (constraint curvature
 left out; ``hessian="exact"`` for the full one); the cost is multiplied by ``COST_SCALE`` so that
 IPOPT does not stop on feasibility with a cost of 1e-4. The states start from one CVODES
@@ -122,6 +122,8 @@ class PeriodicTranscription:
             for clamp, outer in self._free_radius_pairs():
                 inequalities.append((p[outer] - p[clamp] - RADIUS_MARGIN) / RADIUS_MARGIN)
                 self.inequality_names.append(f"{loop.name}: {problem.names[clamp]} < {problem.names[outer]}")
+        for k, value, sd in problem.prior_terms:  # after the tests' rows, as FitResult reads them
+            residuals.append((problem.theta_parameter(k).value(self.theta[k]) - value) / sd)
         self.r = ca.vertcat(*residuals)
         self.g = ca.vertcat(*equalities)
         self.h = ca.vertcat(*inequalities) if inequalities else ca.MX(0, 1)
@@ -141,7 +143,7 @@ class PeriodicTranscription:
         nd = len(self.problem.damper_free)
         transforms = [f.transform() for f in self.problem.damper_free]
         theta = [self.theta[k] for k in self.layout[test, :nd]]
-        return ca.vertcat(*apply_free(ca.DM(self.problem.base), transforms, theta))
+        return ca.vertcat(*apply_free(ca.DM(self.problem.bases[test]), transforms, theta))
 
     def _offsets(self) -> list:
         problem = self.problem
@@ -365,7 +367,7 @@ def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_
     weights = np.repeat(problem.residual_weights(), [loop.samples for loop in problem.loops])
     measured = np.concatenate([loop.force for loop in problem.loops])
     diagnostics = {"continuity_max": float(np.max(np.abs(g))) if g.size else 0.0,
-                   "model_force": r / weights + measured,
+                   "model_force": r[:measured.size] / weights + measured,
                    "active_constraints": int(np.sum(h < 1e-6)), "build_s": build}
     return result, diagnostics
 
