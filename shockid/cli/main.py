@@ -31,6 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     from shockid.cli import plan as cli_plan
     from shockid.cli import inspect as cli_inspect
     from shockid.cli import simulate as cli_simulate
+    from shockid.cli import thermal as cli_thermal
 
     parser = _Parser(prog="shockid", description="Twin-tube damper models identified from rig data.")
     parser.add_argument("--version", action="version", version=f"shockid {__version__}")
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_batch.register(sub)
     cli_cache.register(sub)
     cli_plan.register(sub)
+    cli_thermal.register(sub)
     return parser
 
 
