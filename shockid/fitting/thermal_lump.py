@@ -19,6 +19,7 @@ from shockid.dampers.components import ThermalMass
 from shockid.physics.thermal import HeatRun, LumpFit, UndeterminedLump, fit_lump, lump_temperature
 
 CELSIUS = 273.15
+LOOSE_AMBIENT = 0.5  # K: an estimated ambient less certain than this gets a note
 
 
 def heat_run(measurement) -> HeatRun:
@@ -105,6 +106,10 @@ def fit_thermal_lump(measurements, ambient: float | None = None) -> ThermalLumpR
             per_file[run.source] = str(err)
             notes.append(f"{run.source}: alone it does not determine the lump; the joint fit uses it")
     joint = fit_lump(runs, ambient) if len(runs) > 1 else None
+    chosen = joint if joint is not None else per_file[runs[0].source]
+    if ambient is None and chosen.stderr[2] > LOOSE_AMBIENT:
+        notes.append(f"the ambient is poorly determined (+- {chosen.stderr[2]:.2g} K): at constant power a run fixes "
+                     "only C/G and T_amb + P/G; give --ambient, or add a run at another speed or a cool-down")
     return ThermalLumpResult(runs, per_file, joint, notes)
 
 
