@@ -60,8 +60,11 @@ def run_fit_command(argv: list[str]) -> tuple[int, str, str]:
 def dask_client(scheduler: str | None, workers: int | None):
     """A Dask client of the scheduler at ``scheduler``, or of a new local cluster of worker processes."""
     import logging
+    import os
 
     from distributed import Client, LocalCluster
+
+    from shockid.simulation.parallel import THREADS_ENV
 
     from shockid.core.errors import InputError
 
@@ -76,9 +79,15 @@ def dask_client(scheduler: str | None, workers: int | None):
         return
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected a positive number of worker processes")
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        yield client
+    inherited = os.environ.get(THREADS_ENV)
+    os.environ.setdefault(THREADS_ENV, "1")  # the workers inherit it: one core each, no threads per test
+    try:
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                          silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+            yield client
+    finally:
+        if inherited is None:
+            os.environ.pop(THREADS_ENV, None)
 
 
 def _progress_bar(done: int, total: int, outcome) -> None:

@@ -18,6 +18,7 @@ from shockid.core.errors import IntegratorError
 from shockid.core.params import flatten
 from shockid.fitting.free import apply_free
 from shockid.fitting.loops import SineLoop
+from shockid.simulation.parallel import parallel_map
 from shockid.simulation.rig import DamperRig
 from shockid.simulation.settings import SolverSettings, call_quietly, failure_reason
 from shockid.simulation.symbolic import structure_of, symbolic_rig
@@ -90,17 +91,20 @@ def loop_forces(parameters, loops: list[SineLoop], settings: SolverSettings,
     inputs: a saved model reproduces these numbers exactly.
     """
     per_loop = parameters if isinstance(parameters, (list, tuple)) else [parameters] * len(loops)
-    forces = []
+    models = []
     for loop, params in zip(loops, per_loop):
-        flat = flatten(params)
-        base = np.array(list(flat.values()))
-        grid, inverse = loop.model_grid()
         DamperRig(params, settings).check_stroke(-loop.amplitude, loop.amplitude)
-        model = loop_sensitivity(structure_of(params), (), grid, discard_cycles, settings)
+        grid, inverse = loop.model_grid()
+        models.append((loop_sensitivity(structure_of(params), (), grid, discard_cycles, settings),
+                       np.array(list(flatten(params).values())), inverse))
+
+    def one(k):
+        model, base, inverse = models[k]
         try:
-            force, _ = call_quietly(model.evaluate, np.zeros(0), base, loop.amplitude, loop.frequency)
+            force, _ = model.evaluate(np.zeros(0), base, loops[k].amplitude, loops[k].frequency)
         except RuntimeError as err:
-            raise IntegratorError(f"{loop.name}: {settings.method.upper()} failed on this test: "
+            raise IntegratorError(f"{loops[k].name}: {settings.method.upper()} failed on this test: "
                                   f"{failure_reason(err)}") from None
-        forces.append(np.asarray(force).ravel()[inverse])
-    return forces
+        return np.asarray(force).ravel()[inverse]
+
+    return call_quietly(parallel_map, one, range(len(loops)))

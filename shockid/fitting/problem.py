@@ -28,6 +28,7 @@ from shockid.fitting.loops import SineLoop
 from shockid.fitting.free import FreeParameter, apply_free, resolve_free
 from shockid.fitting.loop_model import loop_sensitivity
 from shockid.core.params import flatten, with_values
+from shockid.simulation.parallel import parallel_map
 from shockid.simulation.rig import DamperRig
 from shockid.simulation.settings import SolverSettings, call_quietly
 from shockid.simulation.symbolic import structure_of
@@ -158,19 +159,21 @@ class FitProblem:
     def model_forces(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per test: model force at each kept sample [N] (plus the load-cell offset, if free) and its
         Jacobian (samples x theta)."""
-        out = []
         nd = len(self.damper_free)
         offsets = self.force_offsets(theta)
-        for i, ((_, inverse), model) in enumerate(zip(self._grids, self._models)):
-            force, jac = call_quietly(model.evaluate, theta[self._layout[i, :nd]], self.bases[i],
-                                      self.loops[i].amplitude, self.loops[i].frequency)
+
+        def one(i):
+            (_, inverse), model = self._grids[i], self._models[i]
+            force, jac = model.evaluate(theta[self._layout[i, :nd]], self.bases[i],
+                                        self.loops[i].amplitude, self.loops[i].frequency)
             force, jac = np.asarray(force).ravel()[inverse] + offsets[i], np.asarray(jac)[inverse]
             full = np.zeros((force.size, self.theta_size))
             full[:, self._layout[i, :nd]] = jac
             if nd < len(self.free_parameters):
                 full[:, self._layout[i, nd]] += self.free_parameters[nd].scale
-            out.append((force, full))
-        return out
+            return force, full
+
+        return call_quietly(parallel_map, one, range(len(self._models)))
 
     def force_offsets(self, theta: np.ndarray) -> np.ndarray:
         """Load-cell offset [N] of each test (zeros unless ``rig.force_offset`` is free)."""

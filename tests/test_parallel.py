@@ -1,0 +1,82 @@
+"""Threads for independent integrations: same numbers as serial, order kept, errors raised, the
+thread count checked; CasADi runs without Python's GIL, so threads really overlap."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from shockid.core.errors import InputError
+from shockid.dampers.registry import default_parameters
+from shockid.fitting.loops import prepare_sine_loop
+from shockid.fitting.problem import FitProblem
+from shockid.simulation.parallel import THREADS_ENV, parallel_map, thread_count
+from shockid.simulation.rig import DamperRig
+
+
+def test_order_kept_and_the_first_error_raised(monkeypatch):
+    monkeypatch.setenv(THREADS_ENV, "2")
+    assert parallel_map(lambda k: k * k, range(7)) == [k * k for k in range(7)]
+
+    def failing(k):
+        if k == 3:
+            raise RuntimeError("integrator failed")
+        return k
+
+    with pytest.raises(RuntimeError, match="integrator failed"):
+        parallel_map(failing, range(5))
+
+
+@pytest.mark.parametrize("text", ["0", "two", "-1"])
+def test_a_bad_thread_count_is_named(monkeypatch, text):
+    monkeypatch.setenv(THREADS_ENV, text)
+    with pytest.raises(InputError, match=THREADS_ENV):
+        thread_count()
+
+
+def test_casadi_releases_the_gil_while_it_integrates():
+    """A pure-Python thread keeps counting while CVODES runs in the main thread."""
+    x, p = ca.SX.sym("x"), ca.SX.sym("p")
+    grid = np.linspace(0.0, 2000.0, 4000).tolist()
+    f = ca.integrator("f", "cvodes", {"x": x, "p": p, "ode": -p * x * ca.sin(x) ** 2}, 0.0, grid,
+                      {"abstol": 1e-12, "reltol": 1e-12})
+    counted, stop = [0], threading.Event()
+
+    def count():
+        while not stop.is_set():
+            counted[0] += 1
+
+    spinner = threading.Thread(target=count)
+    spinner.start()
+    time.sleep(0.05)
+    before = counted[0]
+    start = time.perf_counter()
+    while time.perf_counter() - start < 0.3:
+        f(x0=1.0, p=1.0)
+    during = counted[0] - before
+    stop.set()
+    spinner.join()
+    assert during > 1000  # with the GIL held for the whole call, the counter would hardly move
+
+
+def test_threaded_fit_evaluations_equal_serial_ones(monkeypatch):
+    """Four tests, two on the same phase grid (one shared CasADi function called from two threads)."""
+    truth = default_parameters()
+    rig = DamperRig(truth)
+    loops = []
+    for amplitude, frequency in ((0.05, 1.0), (0.05, 2.0), (0.03, 2.0), (0.05, 3.0)):
+        r = rig.sine(amplitude, frequency, cycles=2, points_per_cycle=64, discard_cycles=0)
+        loops.append(prepare_sine_loop(r.time, r.displacement, r.force, name=f"{amplitude}/{frequency}"))
+    problem = FitProblem(loops, initial=truth, free=("gas.charge_pressure", "rebound_valve.bleed_area"))
+    theta = np.array([0.05, -0.1])
+    results = {}
+    for threads in ("1", "2"):
+        monkeypatch.setenv(THREADS_ENV, threads)
+        results[threads] = [problem.model_forces(theta) for _ in range(3)]
+    for serial, threaded in zip(results["1"], results["2"]):
+        for (f1, j1), (f2, j2) in zip(serial, threaded):
+            assert np.array_equal(f1, f2) and np.array_equal(j1, j2)
