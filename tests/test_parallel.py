@@ -80,3 +80,17 @@ def test_threaded_fit_evaluations_equal_serial_ones(monkeypatch):
     for serial, threaded in zip(results["1"], results["2"]):
         for (f1, j1), (f2, j2) in zip(serial, threaded):
             assert np.array_equal(f1, f2) and np.array_equal(j1, j2)
+
+
+def test_a_threaded_velocity_sweep_equals_serial_sines_and_leaves_the_streams_alone(monkeypatch):
+    import sys
+
+    monkeypatch.setenv(THREADS_ENV, "2")
+    streams = (sys.stdout, sys.stderr)
+    rig = DamperRig(default_parameters())
+    velocities = [0.1, 0.3, 0.6, 1.0]
+    sweep = rig.velocity_sweep(velocities, stroke=0.05, points_per_cycle=100)
+    assert (sys.stdout, sys.stderr) == streams
+    for v, force in zip(velocities, sweep.rebound_force):
+        single = rig.sine(0.025, v / (2 * np.pi * 0.025), cycles=1, points_per_cycle=100)
+        assert force == single.peak_rebound_force

@@ -15,6 +15,7 @@ import numpy as np
 from shockid.core.errors import InputError, IntegratorError
 from shockid.core.params import flatten
 from shockid.dampers.registry import default_parameters, model_class, topology_of
+from shockid.simulation.parallel import parallel_map
 from shockid.simulation.results import SimulationResult, VelocitySweepResult
 from shockid.simulation.settings import SolverSettings, call_quietly, failure_reason
 from shockid.simulation.symbolic import SymbolicRig, series_integrator, sine_integrator, symbolic_rig
@@ -135,8 +136,9 @@ class DamperRig:
         if velocities.size == 0 or np.any(velocities <= 0):
             raise InputError("sweep velocities must be positive numbers (m/s)")
         amplitude = stroke / 2
-        tests = [self.sine(amplitude, v / (2 * np.pi * amplitude), cycles=1, points_per_cycle=points_per_cycle)
-                 for v in velocities]
+        sine_integrator(self.structure, 2, points_per_cycle, self.settings)  # built once, before the threads
+        tests = parallel_map(lambda v: self.sine(amplitude, v / (2 * np.pi * amplitude), cycles=1,
+                                                 points_per_cycle=points_per_cycle), velocities)
         return VelocitySweepResult(
             velocity=velocities,
             compression_force=np.array([t.peak_compression_force for t in tests]),

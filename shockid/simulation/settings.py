@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import io
 import re
+import sys
+import threading
 from dataclasses import dataclass
 
 from shockid.core.errors import InputError
@@ -59,8 +61,31 @@ def failure_reason(err: Exception) -> str:
     return text.strip().splitlines()[-1] if text.strip() else type(err).__name__
 
 
+_QUIET_LOCK = threading.Lock()
+_quiet = {"depth": 0, "saved": None}  # threads inside call_quietly, and the streams to restore
+
+
+@contextlib.contextmanager
+def _captured_output():
+    """``sys.stdout`` and ``sys.stderr`` captured while any thread is inside (the first in redirects,
+    the last out restores: ``contextlib.redirect_stdout`` per thread would restore out of order)."""
+    with _QUIET_LOCK:
+        if _quiet["depth"] == 0:
+            _quiet["saved"] = (sys.stdout, sys.stderr)
+            sys.stdout, sys.stderr = io.StringIO(), io.StringIO()
+        _quiet["depth"] += 1
+    try:
+        yield
+    finally:
+        with _QUIET_LOCK:
+            _quiet["depth"] -= 1
+            if _quiet["depth"] == 0:
+                sys.stdout, sys.stderr = _quiet["saved"]
+
+
 def call_quietly(function, *args, **kwargs):
     """Call a CasADi function with its diagnostic printing (SUNDIALS warnings, input dumps on
-    failure) captured: failures reach the user once, as the exception's one-line message."""
-    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+    failure) captured: failures reach the user once, as the exception's one-line message.
+    Safe to call from several threads at once."""
+    with _captured_output():
         return function(*args, **kwargs)
