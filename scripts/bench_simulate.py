@@ -162,6 +162,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--repeats", type=int, default=20, help="CasADi runs per case (best is reported)")
     parser.add_argument("--topology", choices=tuple(TOPOLOGIES), help="one topology (default: every one)")
+    parser.add_argument("--model-variants", action="store_true",
+                        help="also the cost per cycle of temperature and the shim models (bench_temperature.py's table)")
     args = parser.parse_args()
     warnings.filterwarnings("ignore", category=FutureWarning)  # CasADi's numpy-mode notice
     reports = [run(name, args.repeats) for name in ([args.topology] if args.topology else TOPOLOGIES)]
@@ -171,6 +173,11 @@ def main() -> None:
     for report in reports:
         print_table(report)
         print()
+    if args.model_variants:
+        from bench_temperature import print_variant_table, variant_table
+
+        repeats = max(1, args.repeats // 4)
+        print_variant_table(*variant_table([args.topology] if args.topology else TOPOLOGIES, repeats), repeats)
 
 
 if __name__ == "__main__":

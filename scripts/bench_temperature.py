@@ -9,6 +9,8 @@ cycle, 200 samples per cycle, CVODES at rtol 1e-6) for every bundled topology in
 - ``viscous 80C``: the same at 80 C;
 - ``membrane``: every valve on the large-deflection law (``membrane = 1``);
 - ``tapered``: the rebound valve's stack tapered (``stack_diameters``), linear;
+- ``crossover``: the rebound valve with a 0.05 mm crossover and one ramp shim behind it (the gap
+  closes at high speed);
 - ``thermal state``: the lumped thermal model (temperature an extra state);
 - ``channel``: a measured-temperature replay (``displacement_series`` with a temperature ramp) of
   the same 10 + 1 cycles, against the same replay without the channel.
@@ -68,6 +70,14 @@ def valves_of(parameters) -> list[str]:
     return [name for name, value in vars(parameters).items() if hasattr(value, "stack_diameters")]
 
 
+def with_crossover(valve):
+    """``valve`` with a 0.05 mm crossover at 40 % of its annulus and one ramp shim (its face shim's
+    thickness) reaching 90 %."""
+    b, a = valve.clamp_radius, valve.outer_radius
+    return replace(valve, crossover_diameter=(2 * (b + 0.4 * (a - b)),), crossover_thickness=(0.05e-3,),
+                   ramp_stack=(valve.stack[0],), ramp_diameters=(2 * (b + 0.9 * (a - b)),))
+
+
 def variants(topology: str) -> dict:
     base = default_parameters(topology)
     rebound = base.rebound_valve
@@ -78,6 +88,7 @@ def variants(topology: str) -> dict:
         "viscous 80C": with_values(base, {"thermal.temperature": 353.15}),
         "membrane": with_values(base, {f"{v}.membrane": 1.0 for v in valves_of(base)}),
         "tapered": replace(base, rebound_valve=replace(rebound, stack_diameters=taper)),
+        "crossover": replace(base, rebound_valve=with_crossover(rebound)),
         "thermal state": replace(base, thermal_mass=ThermalMass(heat_capacity=200.0)),
     }
 
@@ -143,26 +154,37 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--before", metavar="REV", help="also time the default sets with the code of this revision")
     args = parser.parse_args()
-    table, counts = {}, {}
-    for topology in TOPOLOGIES:
-        row, count = {}, {}
-        if args.before:
-            row["before"], count["before"] = before_times(args.before, topology, args.repeats)
-        cases = variants(topology)
-        row.update(best_times({name: sine_runner(p) for name, p in cases.items()}, args.repeats))
-        count.update({name: instructions(DamperRig(p, SETTINGS)) for name, p in cases.items()})
-        row.update(best_times(replay_runners(default_parameters(topology)), max(1, args.repeats // 2)))
-        table[topology] = {name: 1e3 * value for name, value in row.items()}
-        counts[topology] = count
+    table, counts = variant_table(TOPOLOGIES, args.repeats, args.before)
     if args.json:
         print(json.dumps({"cpu_ms_per_cycle": table, "rates_instructions": counts, "before": args.before}, indent=2))
         return
+    print_variant_table(table, counts, args.repeats, args.before)
+
+
+def variant_table(topologies, repeats: int, before: str | None = None) -> tuple[dict, dict]:
+    """CPU ms per cycle and rates instructions of every variant, per topology."""
+    table, counts = {}, {}
+    for topology in topologies:
+        row, count = {}, {}
+        if before:
+            row["before"], count["before"] = before_times(before, topology, repeats)
+        cases = variants(topology)
+        row.update(best_times({name: sine_runner(p) for name, p in cases.items()}, repeats))
+        count.update({name: instructions(DamperRig(p, SETTINGS)) for name, p in cases.items()})
+        row.update(best_times(replay_runners(default_parameters(topology)), max(1, repeats // 2)))
+        table[topology] = {name: 1e3 * value for name, value in row.items()}
+        counts[topology] = count
+    return table, counts
+
+
+def print_variant_table(table: dict, counts: dict, repeats: int, before: str | None = None) -> None:
     names = list(next(iter(table.values())))
     print(f"CPU ms per cycle (sine 25 mm at 2 Hz, 200 samples per cycle, CVODES rtol 1e-6, interpreted, "
-          f"best of {args.repeats}; 'before' = {args.before or 'not run'})")
+          f"best of {repeats}; 'before' = {before or 'not run'}); ratio to 'seed law' below")
     print(f"{'topology':14s}" + "".join(f"{n:>17s}" for n in names))
     for topology, row in table.items():
         print(f"{topology:14s}" + "".join(f"{row[n]:17.2f}" for n in names))
+        print(f"{'':14s}" + "".join(f"{row[n] / row['seed law']:16.2f}x" for n in names))
     print("instructions of one rates evaluation")
     for topology, count in counts.items():
         print(f"{topology:14s}" + "".join(f"{count[n]:17d}" for n in count))
