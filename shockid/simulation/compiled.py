@@ -78,8 +78,9 @@ def compiled_dae(name: str, dae: dict) -> ca.Function | dict:
 
 def dae_function(name: str, dae: dict) -> ca.Function:
     """``name(t, x, z, p, u) -> (ode, alg, quad, zero)``: the signature an integrator takes as its DAE."""
-    empty = ca.SX(0, 1)
-    t = dae.get("t", ca.SX.sym("t"))
+    symbol = type(dae["x"])  # ca.SX, or ca.MX for a model that looks data up by a symbolic index
+    empty = symbol(0, 1)
+    t = dae.get("t", symbol.sym("t"))
     return ca.Function(name, [t, dae["x"], empty, dae["p"], empty], [ca.densify(dae["ode"]), empty, empty, empty],
                        ca.dyn_in(), ca.dyn_out())
 
