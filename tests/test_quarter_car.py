@@ -10,10 +10,11 @@ from scipy import signal
 
 from shockid.cli.main import main
 from shockid.vehicle.damper_laws import LinearDamper, NonlinearDamper
-from shockid.core.errors import ParameterError
+from shockid.core.errors import InputError, ParameterError
 from shockid.core.params import load, to_toml, with_values
 from shockid.vehicle.quarter_car import QuarterCar, linear_quarter_car
-from shockid.vehicle.road import Bump, Step
+from shockid.vehicle.metrics import rms
+from shockid.vehicle.road import Bump, Step, iso8608, sample_lines
 from shockid.simulation.settings import SolverSettings
 from shockid.vehicle.parameters import VehicleParameters, bundled_vehicle, load_vehicle
 
@@ -229,3 +230,27 @@ def test_a_twelve_cm_step_runs_into_the_bump_stop_and_says_how_far(capsys):
     assert 0 < summary["end_stop_max_m"] < 3 * stops.bump_length
     assert summary["suspension_compression_max_m"] == pytest.approx(stops.bump_clearance + summary["end_stop_max_m"],
                                                                     rel=1e-9)
+
+
+def test_the_sampled_iso8608_road_gives_the_response_of_its_exact_lines():
+    """The spline road (12 knots per period of the highest line) against every line summed at every
+    step: the ride statistics agree to far better than 0.1 %."""
+    lines = iso8608("C", 20, 150, seed=5, components=60, sampled=False)
+    car = QuarterCar()
+    exact, sampled = car.simulate(lines), car.simulate(sample_lines(lines))
+    window = exact.stationary_window()
+    for name in ("sprung_acceleration", "tyre_force_dynamic", "suspension_travel"):
+        a, b = exact[name][window], sampled[name][window]
+        assert rms(b) == pytest.approx(rms(a), rel=1e-4), name
+        assert np.max(np.abs(b - a)) < 1e-3 * rms(a), name
+    exact_metrics, sampled_metrics = exact.metrics(), sampled.metrics()
+    for key in ("body_acceleration_rms_m_s2", "weighted_acceleration_rms_m_s2", "tyre_load_ratio_rms"):
+        assert sampled_metrics[key] == pytest.approx(exact_metrics[key], rel=1e-4), key
+
+
+def test_sampled_roads_of_one_grid_size_share_an_integrator_and_end_where_sampled():
+    car = QuarterCar()
+    one, other = iso8608("C", 20, 100, seed=1), iso8608("B", 20, 100, seed=2)
+    assert one.structure == other.structure and car.symbolic(one) is car.symbolic(other)
+    with pytest.raises(InputError, match="sampled until 5 s"):
+        car.simulate(one, duration=6.0)

@@ -12,7 +12,8 @@ from shockid.core.errors import InputError
 from shockid.vehicle.iso2631 import comfort_band, weighted_acceleration, wk_magnitude
 from shockid.vehicle.metrics import damped_frequency, peak, rms, settling_time, transient_metrics
 from shockid.vehicle.quarter_car import linear_quarter_car
-from shockid.vehicle.road import ISO8608_BAND, ISO8608_GD0, Bump, SampledProfile, Step, iso8608, iso8608_psd, sine
+from shockid.vehicle.road import (ISO8608_BAND, ISO8608_GD0, Bump, Road, SampledProfile, SplineRoad, Step, iso8608,
+                                  iso8608_psd, sample_lines, sine)
 from shockid.vehicle.road_spec import parse_road, read_road_csv
 from shockid.vehicle.parameters import VehicleParameters
 
@@ -59,14 +60,15 @@ def test_road_velocity_is_the_derivative_of_its_height(road):
     np.testing.assert_allclose(v, (h_plus - h_minus) / (2 * dt), atol=1e-5 * max(1.0, np.max(np.abs(v))))
 
 
-def test_symbolic_and_numeric_road_agree():
+@pytest.mark.parametrize("sampled", [False, True], ids=["lines", "spline"])
+def test_symbolic_and_numeric_road_agree(sampled):
     import casadi as ca
 
-    road = iso8608("B", 15, 200, seed=7)
-    t = ca.SX.sym("t")
-    p = ca.SX.sym("p", road.values.size)
+    road = iso8608("B", 15, 200, seed=7, sampled=sampled)
+    t = road.symbol.sym("t")
+    p = road.symbol.sym("p", road.values.size)
     f = ca.Function("road", [t, p], list(road.profile(t, p)))
-    for ti in (0.3, 1.7, 9.2):
+    for ti in (0.0, 0.3, 1.7, 9.2, road.end, road.end + 1.0):
         h, v = f(ti, road.values)
         h_np, v_np = road.sample(np.array([ti]))
         assert float(h) == pytest.approx(h_np[0], abs=1e-12)
@@ -74,14 +76,17 @@ def test_symbolic_and_numeric_road_agree():
 
 
 def test_iso8608_lines_carry_the_band_power_and_are_seeded():
-    road = iso8608("D", 20, 500, seed=1)
+    sampled = iso8608("D", 20, 500, seed=1)
+    road = sampled.source
+    np.testing.assert_array_equal(road.values, iso8608("D", 20, 500, seed=1, sampled=False).values)
+    assert road.n == 300 and isinstance(sampled, SplineRoad) and sampled.kind == "iso8608"
     n = road.n
     variance = np.sum(road.values[n + 1:2 * n + 1] ** 2) / 2
     expected = ISO8608_GD0["D"] * 0.1 ** 2 * (1 / ISO8608_BAND[0] - 1 / ISO8608_BAND[1])
     assert variance == pytest.approx(expected, rel=1e-12)
     assert iso8608_psd(0.1, "D") == pytest.approx(1024e-6)
-    np.testing.assert_array_equal(road.values, iso8608("D", 20, 500, seed=1).values)
-    assert not np.array_equal(road.values, iso8608("D", 20, 500, seed=2).values)
+    np.testing.assert_array_equal(sampled.values, iso8608("D", 20, 500, seed=1).values)
+    assert not np.array_equal(road.values, iso8608("D", 20, 500, seed=2).source.values)
     with pytest.raises(InputError, match="class 'Z'"):
         iso8608("Z", 20, 500, seed=1)
 
@@ -106,13 +111,86 @@ def test_iso8608_body_acceleration_rms_matches_the_spectral_integral():
     h = _body_acceleration_response(vehicle, damping, 2 * np.pi * n * speed)
     spectral = math.sqrt(np.trapezoid(np.abs(h) ** 2 * iso8608_psd(n, "C"), n))
     assert simulated == pytest.approx(spectral, rel=0.04)  # one 500 m realisation
-    # the same realisation in closed form (steady state of each line): the integration itself
-    k = road.n
-    omega, amp, phase = road.values[1:k + 1], road.values[k + 1:2 * k + 1], road.values[2 * k + 1:]
+    # the same realisation in closed form (steady state of each exact line): the integration of the
+    # sampled road itself
+    lines = road.source
+    k = lines.n
+    omega, amp, phase = lines.values[1:k + 1], lines.values[k + 1:2 * k + 1], lines.values[2 * k + 1:]
     hk = _body_acceleration_response(vehicle, damping, omega)
     t = result.time[window]
     steady = np.sin(np.outer(t, omega) + phase + np.angle(hk)) @ (amp * np.abs(hk))
     assert simulated == pytest.approx(rms(steady), rel=1e-4)
+
+
+class _Cubic(Road):
+    """``xo = a + b t + c t^2 + d t^3``: a clamped cubic spline reproduces it exactly."""
+
+    def __init__(self, coefficients):
+        super().__init__(coefficients, 1.0, 0.0, 2.0, 0.0)
+
+    def profile(self, t, vector):
+        a, b, c, d = (vector[i] for i in range(4))
+        return a + t * (b + t * (c + t * d)), b + t * (2 * c + 3 * t * d)
+
+
+def test_a_spline_road_reproduces_a_cubic_exactly():
+    source = _Cubic([1e-3, -2e-2, 3e-2, -1e-2])
+    road = SplineRoad(source, 2.0, 0.07)
+    assert road.knot_step <= 0.07 and road.defined_until == 2.0
+    t = np.linspace(0.0, 2.0, 1001)
+    for got, expected in zip(road.sample(t), source.sample(t)):
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
+    height, velocity = road.sample(np.array([-0.5, 2.5]))  # held outside the knots, at rest
+    np.testing.assert_allclose(height, source.sample(np.array([0.0, 2.0]))[0], atol=1e-14)
+    np.testing.assert_array_equal(velocity, [0.0, 0.0])
+
+
+def _fourth_derivative_bound(lines) -> float:
+    """Bound on the fourth time derivative [m/s^4] of ``w(t) sum a_k sin(omega_k t + phi_k)``: Leibniz's
+    rule with the quintic fade-in's largest derivatives (1, 15/8, 10/sqrt(3), 60, 360 over fade^j)
+    and ``|g^(m)| <= sum a_k omega_k^m``."""
+    k, fade = lines.n, lines.values[0]
+    omega, amp = np.abs(lines.values[1:k + 1]), np.abs(lines.values[k + 1:2 * k + 1])
+    fade_bounds = [1.0, 15 / 8, 10 / math.sqrt(3), 60.0, 360.0]
+    return sum(math.comb(4, j) * fade_bounds[j] / fade ** j * np.sum(amp * omega ** (4 - j)) for j in range(5))
+
+
+@pytest.mark.parametrize("knots_per_period", [6, 12])
+def test_the_sampled_road_keeps_to_the_spline_error_bounds(knots_per_period):
+    lines = iso8608("C", 20, 40, seed=4, sampled=False)
+    road = sample_lines(lines, knots_per_period)
+    h = road.knot_step
+    assert h <= 2 * math.pi / lines.highest_omega / knots_per_period
+    d4 = _fourth_derivative_bound(lines)
+    t = np.linspace(0.0, road.end, 24001)  # about 15 points per knot interval
+    (height, velocity), (height_exact, velocity_exact) = road.sample(t), lines.sample(t)
+    height_bound, velocity_bound = 5 / 384 * h ** 4 * d4, h ** 3 / 24 * d4  # Hall & Meyer 1976
+    assert np.max(np.abs(height - height_exact)) <= height_bound
+    assert np.max(np.abs(velocity - velocity_exact)) <= velocity_bound
+    if knots_per_period == 12:  # the default: small beside the road's own RMS
+        assert height_bound < 2e-4 * rms(height_exact) and velocity_bound < 2e-2 * rms(velocity_exact)
+
+
+def _band_powers(road, speed: float, edges) -> np.ndarray:
+    """Displacement variance [m^2] of ``road`` in spatial-frequency bands ``edges`` [cycle/m], from the
+    Welch estimate of its height after the fade-in (100 m segments)."""
+    from scipy.signal import welch
+
+    dt = 2.5e-4
+    t = np.arange(road.stationary_from, road.end, dt)
+    n, psd = welch(road.sample(t)[0], fs=1 / (speed * dt), nperseg=int(100 / (speed * dt)))
+    return np.array([np.trapezoid(psd[(n >= lo) & (n <= hi)], n[(n >= lo) & (n <= hi)])
+                     for lo, hi in zip(edges[:-1], edges[1:])])
+
+
+def test_the_sampled_iso8608_road_keeps_the_class_spectrum():
+    speed, edges = 20.0, np.array([0.1, 0.2, 0.4, 0.8, 1.6, 2.6])  # the segments resolve 0.01 cycle/m
+    road = iso8608("C", speed, 500, seed=2)
+    sampled, exact = _band_powers(road, speed, edges), _band_powers(road.source, speed, edges)
+    np.testing.assert_allclose(sampled, exact, rtol=1e-4)  # the same spectrum as the lines
+    band = [np.trapezoid(iso8608_psd(n, "C"), n) for n in (np.geomspace(lo, hi, 201)
+                                                          for lo, hi in zip(edges[:-1], edges[1:]))]
+    np.testing.assert_allclose(sampled, band, rtol=0.15)  # one 500 m realisation
 
 
 def test_metrics_of_an_analytic_second_order_step():

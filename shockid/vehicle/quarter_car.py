@@ -86,38 +86,39 @@ def quarter_car_equations(state, xo, vo, vehicle, law, damper_vector, static_for
 
 
 class SymbolicQuarterCar:
-    """Scaled CasADi rates, work rates and outputs for one damper and road structure."""
+    """Scaled CasADi rates, work rates and outputs for one damper and road structure.
+
+    The car is an SX function of the road's height and velocity; the DAE calls it with the road's
+    profile in the road's symbol type (:attr:`Road.symbol`): inlined into one SX graph for a
+    closed-form road, called from an MX graph for a road that looks its samples up by index.
+    """
 
     def __init__(self, law, road: Road, lift_off: bool = False):
         self.scales = VEHICLE_SCALES + tuple(law.internal_scales)
         self.output_names = OUTPUT_NAMES + tuple(law.signal_units)
-        self.z = ca.SX.sym("z", len(self.scales))
-        self.t = ca.SX.sym("t")
         n_v, n_d, n_r = 5, len(law.values), road.values.size
-        self.p = ca.SX.sym("p", n_v + n_d + n_r)
-        vehicle, damper, road_p = self.p[:n_v], self.p[n_v:n_v + n_d], self.p[n_v + n_d:]
-        state = [self.z[i] * s for i, s in enumerate(self.scales)]
-        xo, vo = road.profile(self.t, road_p)
-        rates, _, powers = quarter_car_equations(state, xo, vo, vehicle, law, damper,
-                                                 static_damper_force(law, damper), lift_off)
-        self.zdot = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)])
-        self.power = ca.vertcat(*powers)
+        z = ca.SX.sym("z", len(self.scales))
+        state = [z[i] * s for i, s in enumerate(self.scales)]
+        xo, vo, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
+        rates, outputs, powers = quarter_car_equations(state, xo, vo, pv[:n_v], law, pv[n_v:],
+                                                       static_damper_force(law, pv[n_v:]), lift_off)
+        rates_scaled = ca.vertcat(*[r / s for r, s in zip(rates, self.scales)], *[w / WORK_SCALE for w in powers])
+        self.rates = ca.Function("quarter_car_rates", [z, xo, vo, pv], [rates_scaled])  # [zdot; work rates]
         # outputs take the road as inputs (sampled in numpy): no road parameters in the map
-        xo_in, vo_in, pv = ca.SX.sym("xo"), ca.SX.sym("vo"), ca.SX.sym("p_vehicle_damper", n_v + n_d)
-        _, outputs, _ = quarter_car_equations(state, xo_in, vo_in, pv[:n_v], law, pv[n_v:],
-                                              static_damper_force(law, pv[n_v:]), lift_off)
-        self.outputs = ca.Function("outputs", [self.z, xo_in, vo_in, pv],
-                                   [ca.vertcat(*[outputs[k] for k in self.output_names])])
-        internal0 = law.initial_internal(damper)
+        self.outputs = ca.Function("outputs", [z, xo, vo, pv], [ca.vertcat(*[outputs[k] for k in self.output_names])])
+        symbol = road.symbol
+        self.z, self.t, self.p = symbol.sym("z", len(self.scales)), symbol.sym("t"), symbol.sym("p", n_v + n_d + n_r)
+        self.rates_of_time = self.rates(self.z, *road.profile_at(self.t, self.p, n_v + n_d), self.p[:n_v + n_d])
+        p0 = ca.SX.sym("p", n_v + n_d + n_r)
+        internal0 = law.initial_internal(p0[n_v:n_v + n_d])
         z0 = [0.0] * 4 + [q / s for q, s in zip(internal0, law.internal_scales)] + [0.0] * len(WORK_NAMES)
-        self.initial = ca.Function("z0", [self.p], [ca.vertcat(*z0)])  # at rest, no work done yet
+        self.initial = ca.Function("z0", [p0], [ca.vertcat(*z0)])  # at rest, no work done yet
 
     def integrator(self, grid: tuple[float, ...], settings: SolverSettings, max_step: float | None) -> ca.Function:
         """States ``[z; work / WORK_SCALE]`` on ``grid``; parameters ``[vehicle; damper; road]``;
         steps of at most ``max_step`` [s] (the road's, if it has quiet stretches)."""
-        work = ca.SX.sym("work", len(WORK_NAMES))
-        dae = {"x": ca.vertcat(self.z, work), "t": self.t, "p": self.p,
-               "ode": ca.cse(ca.vertcat(self.zdot, self.power / WORK_SCALE))}
+        work = type(self.z).sym("work", len(WORK_NAMES))
+        dae = {"x": ca.vertcat(self.z, work), "t": self.t, "p": self.p, "ode": ca.cse(self.rates_of_time)}
         options = {} if max_step is None else {"max_step_size": max_step}
         return build_integrator("quarter_car", settings, dae, grid[0], grid, options)
 
@@ -171,6 +172,9 @@ class QuarterCar:
         step or bump, the road's length otherwise), sampled at ``sample_rate`` [Hz]."""
         if duration is None:
             duration = road.end + 3.0 if road.transient else road.end
+        if duration > road.defined_until * (1 + 1e-12):
+            raise InputError(f"the {road.kind} road is sampled until {road.defined_until:g} s: simulate at most "
+                             f"that long (duration {duration:g} s), or make the road longer")
         grid = time_grid(duration, sample_rate)
         t0 = _time.perf_counter()
         symbolic = self.symbolic(road)  # the symbolic model is part of the one-off build

@@ -5,7 +5,8 @@ SPEC is ``KIND:key=value,...`` with values in SI or with units (``50mm``, ``20 m
 - ``step:height=H[,ramp=5ms][,start=0]``
 - ``bump:height=A,length=L,speed=V[,start=0]``
 - ``sine:amplitude=A,frequency=F[,duration=5][,fade=0.5]``
-- ``iso8608:class=C,speed=V,length=L,seed=N[,components=100][,fade=1]``
+- ``iso8608:class=C,speed=V,length=L,seed=N[,components=300][,fade=1]`` (sampled once on a cubic spline;
+  the car may be simulated up to the road's end, length / speed)
 - ``file:PATH[,speed=V]``: a text file with a ``time`` or ``distance`` column and a ``height`` column
   (units in the header, ``height [mm]``; SI without), in any layout rig files may have; distance needs
   ``speed``.
