@@ -172,6 +172,35 @@ def test_phase_average_is_exact_for_a_quadratic_within_each_bin():
     assert np.sqrt(np.sum(counts * scatter ** 2) / np.sum(counts - 1)) == pytest.approx(5.0, rel=0.02)
 
 
+def test_count_weighted_points_give_the_sample_least_squares_for_a_model_straight_within_each_bin():
+    """For a model force that is a straight line in phase within every bin, the samples' sum of
+    squares equals the points' sum weighted by the samples each stands for plus the within-bin
+    scatter (a constant): the count-weighted fit is the sample-by-sample fit, even where the bins'
+    counts differ (here: runs of unequal length cut at gaps in the phase coverage)."""
+    from shockid.fitting.loops import SineLoop, phase_average
+    from shockid.fitting.problem import FitProblem
+
+    rng = np.random.default_rng(8)
+    phase = np.concatenate([rng.uniform(0.0, 0.3, 7001), rng.uniform(0.35, 1.0, 2999)])  # gap: unequal bins
+    force = 1e3 * np.sin(2 * np.pi * phase) + rng.normal(0, 5, phase.size)
+    points, mean_force, _, counts, scatter = phase_average(phase, force, phase, bins=1000)
+    assert np.ptp(counts) > 0.5  # the bins' counts differ
+    order = np.argsort(phase)
+    edges = np.concatenate([[0], np.cumsum(counts.reshape(-1, 2).sum(axis=1)).astype(int)])
+    slopes, offsets = rng.normal(0, 1e4, edges.size - 1), rng.normal(0, 1e3, edges.size - 1)
+    sample_bin = np.repeat(np.arange(edges.size - 1), np.diff(edges))
+    model_samples = offsets[sample_bin] + slopes[sample_bin] * phase[order]
+    point_bin = np.repeat(np.arange(edges.size - 1), 2)
+    model_points = offsets[point_bin] + slopes[point_bin] * points
+    samples_sse = np.sum((force[order] - model_samples) ** 2)
+    points_sse = np.sum(counts * (mean_force - model_points) ** 2) + np.sum(counts * scatter ** 2)
+    assert points_sse == pytest.approx(samples_sse, rel=1e-9)
+
+    loop = SineLoop("uneven", 0.05, 2.0, points % 1.0, mean_force, points, counts=counts, scatter=scatter)
+    weights = FitProblem([loop], initial=DamperRig().parameters, free=("gas.charge_pressure",)).residual_weights()[0]
+    np.testing.assert_allclose(weights ** 2, counts / phase.size / np.max(np.abs(mean_force)) ** 2, rtol=1e-12)
+
+
 def test_no_bin_straddles_the_phase_clusters_of_a_coarsely_sampled_test():
     from shockid.fitting.loops import phase_average
 

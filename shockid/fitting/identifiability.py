@@ -76,13 +76,16 @@ def whitened_blocks(problem, theta: np.ndarray | None = None) -> tuple[list[np.n
 
 def predicted_covariance(jacobians: list[np.ndarray], weights, sigmas) -> np.ndarray:
     """Covariance of theta from per-test Jacobians [N per theta], residual weights [1/N] and
-    force noise [N] (the sandwich of the module docstring); infinite where ``J^T W J`` is singular."""
+    force noise [N] of the points (each per test or per point; the sandwich of the module
+    docstring); infinite where ``J^T W J`` is singular."""
     n = jacobians[0].shape[1]
     information = np.zeros((n, n))
     middle = np.zeros((n, n))
     for J, w, s in zip(jacobians, weights, sigmas):
-        information += w ** 2 * J.T @ J
-        middle += (s * w ** 2) ** 2 * J.T @ J
+        w2 = np.broadcast_to(np.asarray(w, dtype=float) ** 2, (J.shape[0],))
+        s2 = np.broadcast_to(np.asarray(s, dtype=float) ** 2, (J.shape[0],))
+        information += (J * w2[:, None]).T @ J
+        middle += (J * (w2 ** 2 * s2)[:, None]).T @ J
     try:
         inverse = np.linalg.inv(information)
     except np.linalg.LinAlgError:
@@ -147,7 +150,8 @@ def choose_free_set(loops: list[SineLoop], parameters, candidates=None, settings
     jacobians, _ = whitened_blocks(problem)
     weights = problem.residual_weights()
     sigmas = force_noise(loops)
-    stacked = np.vstack([J / s for J, s in zip(jacobians, sigmas)])  # whitened: unit noise per row
+    point_sigmas = [s / np.sqrt(loop.point_counts) for loop, s in zip(loops, sigmas)]
+    stacked = np.vstack([J / s[:, None] for J, s in zip(jacobians, point_sigmas)])  # whitened: unit noise per row
     by_name = {name: k for k, name in enumerate(names)}
     order = [by_name[n] for n in _theta_order(problem, candidates)]
     kept: list[int] = []
@@ -164,7 +168,7 @@ def choose_free_set(loops: list[SineLoop], parameters, candidates=None, settings
         else:
             kept.append(k)
     while kept:
-        covariance = predicted_covariance([J[:, kept] for J in jacobians], weights, sigmas)
+        covariance = predicted_covariance([J[:, kept] for J in jacobians], weights, point_sigmas)
         rel = relative_stderr(_Subset(problem, kept), covariance)
         worst = int(np.argmax(rel))
         if not rel[worst] > thresholds.max_relative_stderr:
@@ -247,7 +251,7 @@ def identifiable_combinations(result, thresholds: Thresholds = Thresholds()) -> 
     problem = result.problem
     jacobians, _ = whitened_blocks(problem, result.theta)
     weights = problem.residual_weights()
-    J = np.vstack([jac * w for jac, w in zip(jacobians, weights)])
+    J = np.vstack([jac * w[:, None] for jac, w in zip(jacobians, weights)])
     r = np.concatenate([(t.model_force - t.measured_force) * w for t, w in zip(result.tests, weights)])
     m, n = J.shape
     s = math.sqrt(float(r @ r) / max(m - n, 1))

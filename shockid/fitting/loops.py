@@ -13,10 +13,11 @@ of the straight line fitted through the bin's samples there. For a model that is
 within a bin, the two points give exactly its mean over the samples (no bias at the steep
 reversals, where a single point at the bin centre, or even at the mean phase, is biased by the
 curvature) and keep the first moment of the data (a single mean loses what the samples say about
-the slope). As every point stands for the same number of samples, the unweighted residuals of the
-points give the sample-by-sample estimate and covariance: the residual variance per point is the
-sample noise over the samples per point, which the covariance (:mod:`shockid.fitting.result`) estimates from the
-residuals as before. The RMS deviation of each bin's forces from its straight line is kept as the
+the slope). Each point's residual is weighted by the square root of the samples it stands for
+(:meth:`shockid.fitting.problem.FitProblem.residual_weights`), so the points give the
+sample-by-sample estimate and covariance even where the bins' counts differ (a run cut at a gap in
+the phase coverage): the weighted residual variance per point is the sample noise, which the
+covariance (:mod:`shockid.fitting.result`) estimates from the residuals as before. The RMS deviation of each bin's forces from its straight line is kept as the
 noise estimate (:attr:`SineLoop.force_noise`). Phase-binned averages at 100 points are computed
 for plots and peak-force statistics.
 """
@@ -67,6 +68,11 @@ class SineLoop:
     def raw_samples(self) -> int:
         """Kept samples of the test, averaged or not."""
         return self.samples if self.counts is None else int(self.counts.sum())
+
+    @property
+    def point_counts(self) -> np.ndarray:
+        """Samples each compared point stands for (ones unless phase-averaged)."""
+        return np.ones(self.samples) if self.counts is None else np.asarray(self.counts, dtype=float)
 
     @property
     def force_noise(self) -> float:

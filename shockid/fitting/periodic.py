@@ -108,7 +108,7 @@ class PeriodicTranscription:
             velocity = ca.DM(2 * np.pi * loop.frequency * loop.amplitude * np.cos(2 * np.pi * phase)).T
             outputs = self.outputs_map[phase.size](states, velocity, p)
             force = outputs[0, :].T
-            residuals.append(weights[i] * (force[list(inverse)] + offsets[i] - ca.DM(loop.force)))
+            residuals.append(ca.DM(weights[i]) * (force[list(inverse)] + offsets[i] - ca.DM(loop.force)))
             if no_cavitation:
                 for name in self.model.pressures:
                     row = rig.output_names.index(name)
@@ -364,7 +364,7 @@ def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_
     solution = PeriodicSolution(theta, r, J, evaluations)
     result = FitResult.from_solution(problem, solution, theta, converged, iterations, message, wall, "nlp")
     result.warnings.extend(_active_constraint_warnings(transcription.inequality_names, h))
-    weights = np.repeat(problem.residual_weights(), [loop.samples for loop in problem.loops])
+    weights = np.concatenate(problem.residual_weights())
     measured = np.concatenate([loop.force for loop in problem.loops])
     diagnostics = {"continuity_max": float(np.max(np.abs(g))) if g.size else 0.0,
                    "model_force": r[:measured.size] / weights + measured,

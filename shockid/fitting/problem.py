@@ -182,9 +182,11 @@ class FitProblem:
             return np.zeros(len(self.loops))
         return np.array([self.free_parameters[nd].value(theta[self._layout[i, nd]]) for i in range(len(self.loops))])
 
-    def residual_weights(self) -> np.ndarray:
-        """Per-test factor ``sqrt(w / N) / max|F|`` of the residuals."""
-        return np.array([np.sqrt(loop.weight / loop.samples) / np.max(np.abs(loop.force)) for loop in self.loops])
+    def residual_weights(self) -> list[np.ndarray]:
+        """Per test, each point's residual factor ``sqrt(w n_k / N) / max|F|`` (``n_k`` the samples the
+        point stands for, ``N`` the test's samples: 1 and the point count unless phase-averaged)."""
+        return [np.sqrt(loop.weight * loop.point_counts / loop.raw_samples) / np.max(np.abs(loop.force))
+                for loop in self.loops]
 
     def parameters_at(self, theta: np.ndarray, test: int = 0):
         """The full parameter set at ``theta`` (per-test parameters and known conditions as for ``test``)."""
@@ -236,7 +238,7 @@ class _Objective:
                 parts = self.problem.model_forces(theta)
                 r = np.concatenate([(force - loop.force) * w for (force, _), loop, w
                                     in zip(parts, self.problem.loops, self.weights)])
-                J = np.vstack([jac * w for (_, jac), w in zip(parts, self.weights)])
+                J = np.vstack([jac * w[:, None] for (_, jac), w in zip(parts, self.weights)])
                 if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
                     raise RuntimeError("non-finite model output")
             except RuntimeError:
