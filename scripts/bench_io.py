@@ -22,7 +22,7 @@ the standard errors. The 1M fit is compared with that sample-by-sample fit too (
 standard errors; the two see different samples, so differences of order 1 are statistics).
 Usage::
 
-    python scripts/bench_io.py [--json] [--careful-1m] [--keep DIR]
+    python scripts/bench_io.py [--json] [--careful-1m] [--no-fit] [--keep DIR [--reuse]]
 """
 
 from __future__ import annotations
@@ -90,6 +90,12 @@ def write_files(folder: Path) -> dict[str, Path]:
     return files
 
 
+def _existing_files(folder: Path) -> dict[str, Path] | None:
+    """The files :func:`write_files` wrote into ``folder`` before, or ``None`` if any is missing."""
+    files = {f"{samples}": folder / f"sine_{samples}.csv" for samples in SIZES} | {"20k": folder / "sine_20k.csv"}
+    return files if all(path.is_file() for path in files.values()) else None
+
+
 # --- one case, in its own process ------------------------------------------------------------
 def _status_mb(key: str) -> float:
     """``VmRSS`` or ``VmHWM`` (peak) of this process [MB], from ``/proc/self/status``."""
@@ -128,7 +134,7 @@ def run_case(case: str, path: Path, reduce: bool) -> dict:
         _warm_up(Path(tmp))
     Path("/proc/self/clear_refs").write_text("5")  # reset the peak resident set size
     baseline = _status_mb("VmRSS")
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     out: dict = {}
     if case == "pandas":
         pd.read_csv(path, comment="#")
@@ -140,12 +146,13 @@ def run_case(case: str, path: Path, reduce: bool) -> dict:
     elif case == "fit":
         loops = loops_from_measurements([read_rig_file(path)], reduce_above=None if not reduce else 4000)
         problem = FitProblem(loops, initial=with_values(default_parameters(), START), free=tuple(START))
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         result = fit(problem)
         out = {"points": loops[0].samples, "iterations": result.iterations, "converged": result.converged,
                "force_noise_N": loops[0].force_noise,
                "estimates": {k: [e.value, e.stderr] for k, e in result.estimates.items()}}
-    return {"seconds": time.perf_counter() - t0, "memory_MB": _status_mb("VmHWM") - baseline, **out}
+    return {"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
+            "memory_MB": _status_mb("VmHWM") - baseline, **out}
 
 
 def in_process(case: str, path: Path, reduce: bool = True) -> dict:
@@ -157,16 +164,18 @@ def in_process(case: str, path: Path, reduce: bool = True) -> dict:
 
 
 # --- the run ---------------------------------------------------------------------------------
-def measure(files: dict[str, Path], careful_1m: bool) -> dict:
+def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True) -> dict:
     rows = []
     for samples in SIZES:
         path = files[f"{samples}"]
         row = {"samples": samples, "file_MB": path.stat().st_size / 2 ** 20}
         for case in ("pandas", "parse", "read", "careful", "fit"):
-            if case == "careful" and samples == SIZES[-1] and not careful_1m:
+            if case == "careful" and samples == SIZES[-1] and not careful_1m or case == "fit" and not fits:
                 continue
             row[case] = in_process(case, path)
         rows.append(row)
+    if not fits:
+        return {"rows": rows}
     accuracy = {"20k samples": in_process("fit", files["20k"], reduce=False),
                 "20k reduced": in_process("fit", files["20k"])}
     return {"rows": rows, "accuracy": accuracy}
@@ -181,17 +190,29 @@ def compare(a: dict, b: dict) -> tuple[float, float]:
 
 
 def report(results: dict) -> None:
-    print(f"{'samples':>9} {'file MB':>8} {'case':>8} {'time s':>8} {'x pandas':>9} {'peak MB':>8} "
-          f"{'x file':>7}  notes")
+    print(f"{'samples':>9} {'file MB':>8} {'case':>8} {'time s':>8} {'x pandas':>9} {'cpu s':>8} {'x pandas':>9} "
+          f"{'peak MB':>8} {'x file':>7}  notes")
     for row in results["rows"]:
-        base = row["pandas"]["seconds"]
+        base, base_cpu = row["pandas"]["seconds"], row["pandas"]["cpu_seconds"]
         for case in ("pandas", "parse", "read", "careful", "fit"):
             if case not in row:
                 continue
             r = row[case]
             note = f"{r['points']} points, {r['iterations']} iterations" if case == "fit" else ""
             print(f"{row['samples']:>9} {row['file_MB']:>8.1f} {case:>8} {r['seconds']:>8.3f} "
-                  f"{r['seconds'] / base:>9.2f} {r['memory_MB']:>8.1f} {r['memory_MB'] / row['file_MB']:>7.2f}  {note}")
+                  f"{r['seconds'] / base:>9.2f} {r['cpu_seconds']:>8.3f} {r['cpu_seconds'] / base_cpu:>9.2f} "
+                  f"{r['memory_MB']:>8.1f} {r['memory_MB'] / row['file_MB']:>7.2f}  {note}")
+    print(f"\nread goals: within {GOALS['read_ratio']:g} x pandas.read_csv, peak memory within "
+          f"{GOALS['memory_per_file_size']:g} x the file")
+    for row in results["rows"]:
+        r, base = row["read"], row["pandas"]
+        ratio, cpu_ratio = r["seconds"] / base["seconds"], r["cpu_seconds"] / base["cpu_seconds"]
+        memory = r["memory_MB"] / row["file_MB"]
+        passed = ratio <= GOALS["read_ratio"] and memory <= GOALS["memory_per_file_size"]
+        print(f"  {row['samples']:>9} samples: read {ratio:.2f} x pandas (cpu {cpu_ratio:.2f} x), "
+              f"peak memory {memory:.2f} x the file: {'met' if passed else 'NOT met'}")
+    if "accuracy" not in results:
+        return
     acc = results["accuracy"]
     big = results["rows"][-1]["fit"]
     diff, ratio = compare(acc["20k reduced"], acc["20k samples"])
@@ -212,6 +233,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--careful-1m", action="store_true", help="also time the careful parser on 1M samples")
     parser.add_argument("--keep", type=Path, help="write the files here and keep them (default: a temporary folder)")
+    parser.add_argument("--reuse", action="store_true", help="with --keep: read the files already there, if all are")
+    parser.add_argument("--no-fit", action="store_true", help="time the reading only (no fits, no accuracy check)")
     parser.add_argument("--case", nargs=2, metavar=("CASE", "FILE"), help=argparse.SUPPRESS)
     parser.add_argument("--no-reduce", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -221,10 +244,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        files = write_files(folder)
-        print(f"wrote {len(files)} files in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-        results = measure(files, args.careful_1m)
+        files = _existing_files(folder) if args.reuse and args.keep else None
+        if files is None:
+            t0 = time.perf_counter()
+            files = write_files(folder)
+            print(f"wrote {len(files)} files in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        results = measure(files, args.careful_1m, fits=not args.no_fit)
     if args.json:
         print(json.dumps(results, indent=2))
     else:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shockid.core.errors import InputError
-from shockid.rigdata.signals import SineFit, dominant_frequency, fit_sine, smooth
+from shockid.rigdata.signals import SineFit, dominant_frequency, linear_sine, refine_frequency, smooth
 
 RAMP_TOLERANCE = 0.02  # cycles below (1 - this) x the steady stroke are ramps
 MIN_SAMPLES_PER_CYCLE = 16
@@ -61,16 +61,19 @@ class CycleAnalysis:
         return slice(self.bounds[self.kept[0]][0], self.bounds[self.kept[-1]][1])
 
 
-def _cycle_bounds(time: np.ndarray, period: float) -> list[tuple[int, int]]:
-    """Complete cycles from ``time[0]`` as sample ranges; half a sample interval of tolerance."""
-    dt = float(np.median(np.diff(time)))
+def _cycle_edges(time: np.ndarray, period: float, dt: float) -> np.ndarray:
+    """Sample indices where the complete cycles from ``time[0]`` start, and where the last ends;
+    ``dt`` is the median sample interval (half of it is the tolerance)."""
     count = int(np.floor((time[-1] - time[0] + 1.5 * dt) / period))
-    edges = np.searchsorted(time, time[0] + period * np.arange(count + 1) - 0.5 * dt)
-    return [(int(edges[k]), int(edges[k + 1])) for k in range(count)]
+    return np.searchsorted(time, time[0] + period * np.arange(count + 1) - 0.5 * dt)
 
 
-def _strokes(x: np.ndarray, bounds: list[tuple[int, int]]) -> list[float]:
-    return [float(np.ptp(x[a:b]) / 2) for a, b in bounds]
+def _strokes(x: np.ndarray, edges: np.ndarray) -> list[float]:
+    """Half peak-to-peak ``x`` of every cycle between consecutive ``edges`` (one pass over the samples)."""
+    if edges.size < 2:
+        return []
+    inside = x[:edges[-1]]
+    return ((np.maximum.reduceat(inside, edges[:-1]) - np.minimum.reduceat(inside, edges[:-1])) / 2).tolist()
 
 
 def _kept(strokes: list[float], discard: int) -> list[int]:
@@ -83,64 +86,94 @@ def _kept(strokes: list[float], discard: int) -> list[int]:
 def analyse_cycles(time: np.ndarray, x: np.ndarray, discard: int = 1, source: str = "data") -> CycleAnalysis:
     """Segment a sine test; raises :class:`InputError` if there are too few cycles or samples.
 
-    The sine is fitted to the whole record first, then twice more to the kept cycles only, so that
-    start-up and amplitude ramps do not bias frequency and amplitude.
+    The frequency is refined on the whole record first, then twice more on the kept cycles only, so
+    that start-up and amplitude ramps do not bias it; amplitude, phase and offset are the
+    least-squares sine of that frequency through the kept cycles.
     """
     if isinstance(discard, bool) or not isinstance(discard, (int, np.integer)) or discard < 0:
         raise InputError(f"{source}: discard_cycles (--discard-cycles) = {discard!r}: expected a whole number of "
                          "start-up cycles, 0 or more")
     t0 = float(time[0])
-    sine = fit_sine(time, x, dominant_frequency(time, x), t0)
+    frequency = refine_frequency(time, x, dominant_frequency(time, x), t0)
     duration = float(time[-1] - t0)
     dt = duration / (time.size - 1)
-    per_cycle = 1 / (sine.frequency * dt)
+    per_cycle = 1 / (frequency * dt)
     if per_cycle < MIN_SAMPLES_PER_CYCLE:
         raise InputError(f"{source}: {1 / dt:.4g} Hz sampling gives {per_cycle:.1f} samples per cycle of the "
-                         f"{sine.frequency:.4g} Hz test; need at least {MIN_SAMPLES_PER_CYCLE}")
+                         f"{frequency:.4g} Hz test; need at least {MIN_SAMPLES_PER_CYCLE}")
+    median_dt = float(np.median(np.diff(time)))
     for refinement in range(3):
-        bounds = _cycle_bounds(time, 1 / sine.frequency)
-        if len(bounds) < discard + 1:
-            raise InputError(f"{source}: {duration * sine.frequency:.2f} cycles of the {sine.frequency:.4g} Hz "
+        edges = _cycle_edges(time, 1 / frequency, median_dt)
+        if edges.size - 1 < discard + 1:
+            raise InputError(f"{source}: {duration * frequency:.2f} cycles of the {frequency:.4g} Hz "
                              f"displacement; need at least {discard + 1} complete cycles (the first "
                              f"{discard} start-up cycle{'s are' if discard != 1 else ' is'} dropped)")
-        kept = _kept(_strokes(x, bounds), discard)
+        strokes = _strokes(x, edges)
+        kept = _kept(strokes, discard)
         if refinement < 2:
-            steady = slice(bounds[kept[0]][0], bounds[kept[-1]][1])
-            sine = fit_sine(time[steady], x[steady], sine.frequency, t0)
-    return CycleAnalysis(sine, bounds, kept, _strokes(x, bounds))
+            steady = slice(int(edges[kept[0]]), int(edges[kept[-1] + 1]))
+            frequency = refine_frequency(time[steady], x[steady], frequency, t0)
+            if refinement == 1:  # the sine of the last steady cycles describes the test
+                sine = linear_sine(time[steady], x[steady], frequency, t0)
+    bounds = [(int(a), int(b)) for a, b in zip(edges[:-1].tolist(), edges[1:].tolist())]
+    return CycleAnalysis(sine, bounds, kept, strokes)
 
 
-def _local_value(time: np.ndarray, values: np.ndarray, at: float, half_width: float) -> float:
-    """Quadratic least-squares fit of ``values`` within ``at +- half_width``, evaluated at ``at``
-    (``time`` increasing: the window is found by bisection, not by scanning the record)."""
-    near = slice(np.searchsorted(time, at - half_width, "left"), np.searchsorted(time, at + half_width, "right"))
-    if near.stop - near.start < 3:
-        return float(np.interp(at, time, values))
-    coef = np.polyfit(time[near] - at, values[near], 2)
-    return float(coef[-1])
+def _local_values(time: np.ndarray, series: tuple[np.ndarray, ...], at: np.ndarray,
+                  half_width: float) -> list[np.ndarray]:
+    """Quadratic least-squares fit of each of ``series`` within ``at +- half_width``, evaluated at ``at``.
+
+    ``time`` is increasing (the windows are found by bisection); all windows are solved at once,
+    padded to the longest with zero rows (which leave a least-squares solution unchanged), by
+    QR of the scaled Vandermonde matrix as ``numpy.polyfit`` does; windows of fewer than 3
+    samples take linear interpolation."""
+    lo = np.searchsorted(time, at - half_width, "left")
+    hi = np.searchsorted(time, at + half_width, "right")
+    width = int(np.max(hi - lo, initial=0))
+    fitted = hi - lo >= 3
+    out = [np.interp(at, time, values) for values in series]
+    if width < 3 or not fitted.any():
+        return out
+    rows = lo[fitted, None] + np.arange(width)
+    inside = rows < hi[fitted, None]
+    rows = np.minimum(rows, time.size - 1)
+    u = np.where(inside, (time[rows] - at[fitted, None]) / half_width, 0.0)
+    vander = np.stack([u * u, u, inside.astype(float)], axis=-1)
+    q, r = np.linalg.qr(vander)
+    for values, result in zip(series, out):
+        y = np.where(inside, values[rows], 0.0)
+        rhs = np.einsum("pwk,pw->pk", q, y)
+        result[fitted] = rhs[:, 2] / r[:, 2, 2]  # back substitution, last row: the constant term
+    return out
 
 
-def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analysis: CycleAnalysis) -> list[PeakPoint]:
+def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analysis: CycleAnalysis,
+                grid: np.ndarray | None = None) -> list[PeakPoint]:
     """Compression and rebound :class:`PeakPoint` of every kept cycle.
 
     The velocity peaks where the fitted displacement sine crosses its mean (phase 0 and pi); a
     cycle owns the peaks from its start (less 1 % of a period) to its end. Velocity and force at a
     peak come from a local quadratic fit over +-1/40 period; the peak force is the extreme of the
-    smoothed force over the half cycle centred on the velocity peak.
+    smoothed force over the half cycle centred on the velocity peak. ``grid`` is the uniform grid
+    of ``time`` (:func:`shockid.rigdata.signals.uniform_grid`), if the caller has it.
     """
     period = 1 / analysis.frequency
-    smoothed = smooth(time, force, analysis.frequency)
+    kept = np.asarray(analysis.kept, dtype=int)
+    first = time[np.array([analysis.bounds[k][0] for k in analysis.kept], dtype=int)]
+    start = analysis.sine.phase_at(first) / (2 * np.pi)  # in cycles
+    centres = np.array([0.0, 0.5])  # compression, rebound
+    at = (first[:, None] + (np.ceil(start[:, None] - centres - 0.01) + centres - start[:, None]) * period).ravel()
+    peak_velocity, force_at_peak = _local_values(time, (velocity, force), at, PEAK_WINDOW * period)
+    smoothed = smooth(time, force, analysis.frequency, grid=grid)
+    lo = np.searchsorted(time, at - period / 4, "right").tolist()
+    hi = np.searchsorted(time, at + period / 4, "left").tolist()
     points = []
-    for k in analysis.kept:
-        start = analysis.sine.phase_at(time[analysis.bounds[k][0]]) / (2 * np.pi)  # in cycles
-        for direction, centre in (("compression", 0.0), ("rebound", 0.5)):
-            at = time[analysis.bounds[k][0]] + (np.ceil(start - centre - 0.01) + centre - start) * period
-            half = slice(np.searchsorted(time, at - period / 4, "right"), np.searchsorted(time, at + period / 4, "left"))
-            extreme = np.max if direction == "compression" else np.min
-            points.append(PeakPoint(
-                cycle=k, direction=direction,
-                velocity=_local_value(time, velocity, at, PEAK_WINDOW * period),
-                force_at_peak_velocity=_local_value(time, force, at, PEAK_WINDOW * period),
-                peak_force=float(extreme(smoothed[half])) if half.stop > half.start else float("nan"),
-            ))
+    for i, k in enumerate(np.repeat(kept, 2).tolist()):
+        compression = i % 2 == 0
+        extreme = np.max if compression else np.min
+        points.append(PeakPoint(
+            cycle=k, direction="compression" if compression else "rebound",
+            velocity=float(peak_velocity[i]), force_at_peak_velocity=float(force_at_peak[i]),
+            peak_force=float(extreme(smoothed[lo[i]:hi[i]])) if hi[i] > lo[i] else float("nan"),
+        ))
     return points

@@ -16,7 +16,7 @@ import numpy as np
 
 from shockid.rigdata.cycles import CycleAnalysis, PeakPoint, analyse_cycles, peak_points
 from shockid.core.errors import InputError
-from shockid.rigdata.signals import smooth
+from shockid.rigdata.signals import smooth, uniform_grid
 
 SIGN_CONVENTIONS = ("compression-positive", "extension-positive")
 DEFAULT_SIGN = "compression-positive"
@@ -82,11 +82,13 @@ class Measurement:
         offset = cycles.sine.offset if recenter else 0.0
         displacement = displacement - offset
         cycles.sine = replace(cycles.sine, offset=cycles.sine.offset - offset)  # describes the stored stroke
+        grid = uniform_grid(time)  # shared by the velocity and the force smoothing
         if velocity is None:
-            velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1), "derived"
+            velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1, grid=grid), "derived"
         else:
             velocity_source = "file"
-        cycles.peaks = peak_points(time, velocity, force, cycles)
+        cycles.peaks = peak_points(time, velocity, force, cycles, grid=grid)
+        del grid
         measurement = cls(time, displacement, velocity, force, temperature, cycles, source=source,
                           velocity_source=velocity_source, displacement_offset=offset, **metadata)
         measurement.warnings.extend(measurement._polarity_warnings())

@@ -41,10 +41,23 @@ class SineFit:
         return 2 * np.pi * self.frequency * (np.asarray(time) - self.t0) + self.phase
 
 
+def uniform_grid(time: np.ndarray) -> np.ndarray:
+    """A uniform grid of as many samples as ``time`` over the same span (``numpy.linspace``)."""
+    return np.linspace(time[0], time[-1], time.size)
+
+
 def uniform(time: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``values`` linearly interpolated to a uniform grid of as many samples over the same span."""
-    grid = np.linspace(time[0], time[-1], time.size)
+    grid = uniform_grid(time)
     return grid, np.interp(grid, time, values)
+
+
+def linspace_at(start: float, stop: float, num: int, indices: np.ndarray) -> np.ndarray:
+    """``numpy.linspace(start, stop, num)[indices]`` (the same floats) without the other points."""
+    step = (stop - start) / (num - 1)
+    points = indices.astype(float) * step + start
+    points[indices == num - 1] = stop
+    return points
 
 
 SPECTRUM_POINTS = 65536  # samples the spectral frequency estimate looks at
@@ -53,12 +66,12 @@ SPECTRUM_POINTS = 65536  # samples the spectral frequency estimate looks at
 def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
     """Frequency [Hz] of the largest non-zero spectral peak (Hann window, 8x zero padding).
 
-    A long record is decimated to at most :data:`SPECTRUM_POINTS` samples first: the stroke of a
-    rig test is far below the decimated Nyquist frequency, and this estimate only starts the sine
-    fit that refines it."""
-    grid, xu = uniform(time, x)
-    step = -(-grid.size // SPECTRUM_POINTS)
-    grid, xu = grid[::step], xu[::step]
+    A long record is decimated to at most :data:`SPECTRUM_POINTS` samples of its uniform grid first
+    (only those points are interpolated): the stroke of a rig test is far below the decimated
+    Nyquist frequency, and this estimate only starts the sine fit that refines it."""
+    step = -(-time.size // SPECTRUM_POINTS)
+    grid = linspace_at(float(time[0]), float(time[-1]), time.size, np.arange(0, time.size, step))
+    xu = np.interp(grid, time, x)
     dt = (grid[-1] - grid[0]) / (grid.size - 1)
     n_fft = 8 * grid.size
     spectrum = np.abs(np.fft.rfft((xu - xu.mean()) * np.hanning(xu.size), n_fft))
@@ -67,27 +80,54 @@ def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
     return float(frequencies[int(np.argmax(spectrum))])
 
 
-def _linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float):
+def _linear_sine_rss(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) -> float:
+    """Residual sum of squares of the least-squares sine of ``frequency`` (SVD; the refinement's objective)."""
     omega = 2 * np.pi * frequency
     basis = np.column_stack([np.sin(omega * (time - t0)), np.cos(omega * (time - t0)), np.ones_like(time)])
     coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-    return coef, float(np.sum((x - basis @ coef) ** 2))
+    return float(np.sum((x - basis @ coef) ** 2))
 
 
-def fit_sine(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> SineFit:
-    """Least-squares sine through ``(time, x)``, frequency refined within +-0.5/duration of ``guess``."""
+def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> float:
+    """The frequency [Hz] within +-0.5/duration of ``guess`` whose least-squares sine fits ``(time, x)``
+    best (bounded Brent search, on every n-th sample of a long record: at most ~20000)."""
     from scipy.optimize import minimize_scalar
 
     half_width = 0.5 / (time[-1] - time[0])
     low, high = max(guess - half_width, 0.5 * guess), guess + half_width
     stride = max(1, time.size // MAX_REFINE_SAMPLES)  # long records: refine on every n-th sample
-    best = minimize_scalar(lambda f: _linear_sine(time[::stride], x[::stride], f, t0)[1], bounds=(low, high),
+    best = minimize_scalar(lambda f: _linear_sine_rss(time[::stride], x[::stride], f, t0), bounds=(low, high),
                            method="bounded", options={"xatol": 1e-10 * guess})
-    frequency = float(best.x)
-    (a, b, offset), rss = _linear_sine(time, x, frequency, t0)
+    return float(best.x)
+
+
+def linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) -> SineFit:
+    """Least-squares amplitude, phase and offset of a sine of fixed ``frequency`` through every sample.
+
+    Solved by the 3 x 3 normal equations of the basis ``sin, cos, 1`` (nearly orthogonal over
+    whole cycles, so as accurate as an SVD), without building an ``n x 3`` matrix."""
+    phase = (2 * np.pi * frequency) * (time - t0)
+    sin, cos = np.sin(phase), np.cos(phase)
+    del phase
+    n = float(time.size)
+    sums = np.array([sin.sum(), cos.sum()])
+    gram = np.array([[sin @ sin, sin @ cos, sums[0]], [sin @ cos, cos @ cos, sums[1]], [sums[0], sums[1], n]])
+    a, b, offset = np.linalg.solve(gram, np.array([sin @ x, cos @ x, x.sum()]))
+    sin *= a
+    cos *= b
+    sin += cos
+    del cos
+    sin += offset
+    np.subtract(x, sin, out=sin)
+    rss = float(sin @ sin)
     amplitude = float(np.hypot(a, b))
     residual = float(np.sqrt(rss / x.size) / amplitude) if amplitude > 0 else float("inf")
     return SineFit(frequency, amplitude, float(np.arctan2(b, a)), float(offset), t0, residual)
+
+
+def fit_sine(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> SineFit:
+    """Least-squares sine through ``(time, x)``, frequency refined within +-0.5/duration of ``guess``."""
+    return linear_sine(time, x, refine_frequency(time, x, guess, t0), t0)
 
 
 def window_samples(sample_interval: float, frequency: float, share: float = WINDOW_PER_PERIOD) -> int:
@@ -97,17 +137,37 @@ def window_samples(sample_interval: float, frequency: float, share: float = WIND
     return n if n % 2 else n + 1
 
 
-def smooth(time: np.ndarray, values: np.ndarray, frequency: float, deriv: int = 0) -> np.ndarray:
+FFT_WINDOW = 32  # windows of more samples are convolved by FFT (direct cost ~ samples x window)
+
+
+def savgol(values: np.ndarray, window: int, deriv: int, delta: float) -> np.ndarray:
+    """``scipy.signal.savgol_filter(values, window, POLYORDER, deriv, delta, mode='interp')``.
+
+    Long windows convolve the interior by FFT, overlap-add (the same sums to rounding, ~1e-14 of
+    the signal's scale, in O(n log window) instead of O(n window)); the edges are scipy's own
+    polynomial fits."""
+    from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
+
+    if window <= FFT_WINDOW or values.size < 4 * window:
+        return savgol_filter(values, window, POLYORDER, deriv=deriv, delta=delta, mode="interp")
+    out = oaconvolve(values, savgol_coeffs(window, POLYORDER, deriv=deriv, delta=delta, use="conv"), mode="same")
+    half = window // 2
+    out[:half] = savgol_filter(values[:window], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[:half]
+    out[-half:] = savgol_filter(values[-window:], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[-half:]
+    return out
+
+
+def smooth(time: np.ndarray, values: np.ndarray, frequency: float, deriv: int = 0,
+           grid: np.ndarray | None = None) -> np.ndarray:
     """Savitzky-Golay smoothed ``values`` (``deriv=0``) or their time derivative (``deriv=1``).
 
-    Centred window of about 1/20 period (no phase lag); see the module docstring.
+    Centred window of about 1/20 period (no phase lag); see the module docstring. ``grid`` is
+    :func:`uniform_grid` of ``time``, if the caller has it already.
     """
-    from scipy.signal import savgol_filter
-
-    grid, vu = uniform(time, values)
+    grid = uniform_grid(time) if grid is None else grid
     dt = (grid[-1] - grid[0]) / (grid.size - 1)
     window = min(window_samples(dt, frequency), grid.size if grid.size % 2 else grid.size - 1)
     if window <= POLYORDER:
         raise ValueError("too few samples to smooth")  # callers check the sample count first
-    filtered = savgol_filter(vu, window, POLYORDER, deriv=deriv, delta=dt, mode="interp")
+    filtered = savgol(np.interp(grid, time, values), window, deriv, dt)
     return np.interp(time, grid, filtered)
