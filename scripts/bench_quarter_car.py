@@ -111,7 +111,8 @@ def main(argv=None) -> int:
     parser.add_argument("--exact-lines", action="store_true",
                         help="integrate the ISO 8608 road's sum of sines itself (not sampled on a spline)")
     args = parser.parse_args(argv)
-    speed, duration = 20.0, args.road_length / speed
+    speed = 20.0
+    duration = args.road_length / speed
     lines = iso8608("C", speed, args.road_length, seed=1, components=args.components, sampled=False)
     t0 = time.perf_counter()
     sampled = sample_lines(lines)
