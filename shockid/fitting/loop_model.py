@@ -18,6 +18,7 @@ from shockid.core.errors import IntegratorError
 from shockid.core.params import flatten
 from shockid.fitting.free import apply_free
 from shockid.fitting.loops import SineLoop
+from shockid.simulation.compiled import build_integrator
 from shockid.simulation.parallel import parallel_map
 from shockid.simulation.rig import DamperRig
 from shockid.simulation.settings import SolverSettings, call_quietly, failure_reason
@@ -50,7 +51,7 @@ class LoopSensitivity:
         self.constants = ca.Function("loop_constants", [inputs], [ca.vertcat(ca.SX(0, 1), *definitions)])
         dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(inputs, *constants), "t": tau, "ode": rates}
         grid = [0.0, *(discard_cycles + np.asarray(phases))]
-        self.integrator = ca.integrator("loop_sens", settings.method, dae, 0.0, grid, settings.casadi_options())
+        self.integrator = build_integrator("loop_sens", settings, dae, 0.0, grid)
 
         z0 = rig.initial(p)
         self.initial = ca.Function("loop_x0", [theta, base], [ca.vertcat(z0, ca.vec(ca.jacobian(z0, theta)))])

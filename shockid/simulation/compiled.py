@@ -1,12 +1,16 @@
 """Compiled model functions, cached on disk: the C compiler runs once per model structure, not per process.
 
-An integrator's right-hand side (an SX expression graph) becomes a CasADi ``Function`` of the
-DAE inputs ``(t, x, z, p, u)``; that function and its forward derivative (``fwd1_<name>``, from
-which CasADi assembles the solver's Jacobian by colouring: the full symbolic Jacobian with respect
-to the many parameters took minutes to compile for the fit's sensitivity system) are generated as
-C, compiled to a shared library and loaded with ``casadi.external``, and the integrator is built
-on the loaded function. Reverse-mode derivatives of the integrators are not compiled. The library is kept in the cache directory under a key that hashes the serialized
-graph, the CasADi version, the compiler (its path, size and date) and the flags, so a second
+CVODES and IDAS call two functions of an integrator at every step: ``daeF`` (the right-hand side)
+and ``jacF`` (its exact, sparse Jacobian with respect to the states, which the Newton iteration
+factorises). Both are built from the DAE's SX (or MX) graph exactly as CasADi builds them
+(``Function.factory`` with the integrator's own names), generated as C, compiled to one shared
+library and loaded with ``casadi.external``; the integrator is then built on the symbolic DAE with
+the compiled pair in its function cache (the ``cache`` option), so it calls them directly, and its
+other functions (derivatives of the integrator, used rarely) stay interpreted. Measured
+(``scripts/bench_simulate.py``): 1.5 times faster per step than integrating a compiled DAE
+function, whose Jacobian CasADi assembles by colouring from forward derivatives through an MX
+wrapper. The library is kept in the cache directory under a key that hashes the serialized
+functions, the CasADi version, the compiler (its path, size and date) and the flags, so a second
 process loads it in milliseconds and any change of model, CasADi or compiler builds a new entry.
 
 An entry is ``<name>-<key>.so`` with ``<name>-<key>.json`` beside it (what was built and the
@@ -45,7 +49,10 @@ CACHE_ENV = "SHOCKID_CACHE_DIR"
 COMPILER_ENV = "CC"
 FLAGS = ("-O2", "-shared", "-fPIC")
 LOCK_TIMEOUT_S = 600.0
-FORMAT = 1  # bump when the layout of an entry changes
+FORMAT = 2  # bump when the layout of an entry changes (2: the solver functions daeF and jacF)
+# the functions CVODES/IDAS call at every step, with the outputs CasADi gives them (sundials_interface.cpp)
+SOLVER_FUNCTIONS = {"daeF": ("ode", "alg"), "jacF": ("jac:ode:x", "jac:alg:x", "jac:ode:z", "jac:alg:z")}
+DAE_INPUTS = ("t", "x", "z", "p", "u")
 
 _warned: set[str] = set()
 _loaded: dict[str, ca.Function] = {}
@@ -63,17 +70,23 @@ def cache_dir() -> Path:
 
 def build_integrator(name: str, settings: SolverSettings, dae: dict, t0: float, grid, options: dict | None = None):
     """``casadi.integrator`` of the SX ``dae`` with the settings' method and tolerances (plus ``options``),
-    on the compiled right-hand side when ``settings.jit`` (see :func:`compiled_dae`)."""
-    source = compiled_dae(name, dae) if settings.jit else dae
-    return ca.integrator(name, settings.method, source, t0, list(grid), {**settings.casadi_options(), **(options or {})})
+    calling the compiled ``daeF`` and ``jacF`` when ``settings.jit`` (see :func:`compiled_solver_functions`)."""
+    oracle = dae_function(name, dae)
+    options = {**settings.casadi_options(), **(options or {})}
+    functions = compiled_solver_functions(oracle) if settings.jit else None
+    if functions:
+        options["cache"] = functions
+    return ca.integrator(name, settings.method, oracle, t0, list(grid), options)
 
 
-def compiled_dae(name: str, dae: dict) -> ca.Function | dict:
-    """The DAE for ``casadi.integrator``: a compiled, cached Function of ``dae`` (an SX dict with
-    ``x``, ``p``, ``ode`` and optionally ``t``), or ``dae`` itself if it cannot be compiled."""
-    function = dae_function(name, dae)
-    compiled = compiled_function(function)
-    return compiled if compiled is not None else dae
+def compiled_solver_functions(oracle: ca.Function) -> dict[str, ca.Function] | None:
+    """The compiled ``{"daeF": ..., "jacF": ...}`` of an integrator's DAE ``oracle`` (see :func:`dae_function`)
+    for its ``cache`` option: built as the integrator builds them (``Function.factory`` with its names, so the
+    same inputs, outputs and sparsity), compiled on a miss and loaded from the on-disk cache otherwise; None
+    (with one warning) if they cannot be compiled."""
+    functions = [oracle.factory(fname, list(DAE_INPUTS), list(outputs)) for fname, outputs in SOLVER_FUNCTIONS.items()]
+    compiled = compiled_functions(oracle.name(), functions)
+    return None if compiled is None else {f.name(): f for f in compiled}
 
 
 def dae_function(name: str, dae: dict) -> ca.Function:
@@ -85,15 +98,15 @@ def dae_function(name: str, dae: dict) -> ca.Function:
                        ca.dyn_in(), ca.dyn_out())
 
 
-def compiled_function(function: ca.Function) -> ca.Function | None:
-    """``function`` compiled with its forward derivative and loaded from the cache (built on a miss), or None
+def compiled_functions(name: str, functions: list[ca.Function]) -> list[ca.Function] | None:
+    """``functions`` compiled into one library ``name`` and loaded from the cache (built on a miss), or None
     (with one warning) when no C compiler works or the cache directory is not safe."""
     compiler = _compiler()
     if compiler is None:
         _warn_once("no C compiler", f"no C compiler found (set {COMPILER_ENV} or install cc): the model runs "
                                     "interpreted (slower); pass --no-jit to silence this")
         return None
-    key = entry_key(function, compiler)
+    key = entry_key(functions, compiler)
     if key in _loaded:
         return _loaded[key]
     folder = cache_dir()
@@ -101,23 +114,23 @@ def compiled_function(function: ca.Function) -> ca.Function | None:
     if problem:
         _warn_once("unsafe cache", f"{problem}: compiled models are not cached or loaded; the model runs interpreted")
         return None
-    library = folder / f"{function.name()}-{key[:32]}.so"
-    loaded = _load(function, library, key)
+    library = folder / f"{name}-{key[:32]}.so"
+    loaded = _load(functions, library, key)
     if loaded is None:
         from filelock import FileLock
 
         with FileLock(str(library.with_suffix(".lock")), timeout=LOCK_TIMEOUT_S):
-            loaded = _load(function, library, key)  # another process may have built it meanwhile
+            loaded = _load(functions, library, key)  # another process may have built it meanwhile
             if loaded is None:
                 try:
-                    _build(function, library, key, compiler)
+                    _build(name, functions, library, key, compiler)
                 except (OSError, subprocess.CalledProcessError) as err:
                     detail = getattr(err, "stderr", "") or str(err)
                     _warn_once("compile failed", f"compiling the model with {compiler[0]} failed "
                                                  f"({detail.strip().splitlines()[-1] if detail.strip() else err}): "
                                                  "the model runs interpreted")
                     return None
-                loaded = _load(function, library, key)
+                loaded = _load(functions, library, key)
                 if loaded is None:
                     _warn_once("load failed", f"the compiled model {library} does not load: the model runs interpreted")
                     return None
@@ -125,10 +138,11 @@ def compiled_function(function: ca.Function) -> ca.Function | None:
     return loaded
 
 
-def entry_key(function: ca.Function, compiler: tuple[str, ...]) -> str:
-    """sha256 of the serialized expression graph, the CasADi version, the compiler and the flags."""
+def entry_key(functions: list[ca.Function], compiler: tuple[str, ...]) -> str:
+    """sha256 of the serialized functions, the CasADi version, the compiler and the flags."""
     digest = hashlib.sha256()
-    for part in (f"format {FORMAT}", ca.__version__, *_compiler_identity(compiler), *FLAGS, function.serialize()):
+    for part in (f"format {FORMAT}", ca.__version__, *_compiler_identity(compiler), *FLAGS,
+                 *(f.serialize() for f in functions)):
         digest.update(part.encode())
         digest.update(b"\0")
     return digest.hexdigest()
@@ -180,9 +194,9 @@ def unsafe_reason(path: Path) -> str:
     return ""
 
 
-def _load(function: ca.Function, library: Path, key: str) -> ca.Function | None:
-    """The entry's function if the library and its record are present, safe, intact and of the right
-    signature; None otherwise (the entry will be rebuilt)."""
+def _load(functions: list[ca.Function], library: Path, key: str) -> list[ca.Function] | None:
+    """The entry's functions if the library and its record are present, safe, intact and of the right
+    signatures; None otherwise (the entry will be rebuilt)."""
     record_path = library.with_suffix(".json")
     try:
         if unsafe_reason(library) or unsafe_reason(record_path):
@@ -190,30 +204,34 @@ def _load(function: ca.Function, library: Path, key: str) -> ca.Function | None:
         record = json.loads(record_path.read_text())
         if record.get("key") != key or record.get("sha256") != hashlib.sha256(library.read_bytes()).hexdigest():
             return None
-        loaded = ca.external(function.name(), str(library))
+        loaded = [ca.external(f.name(), str(library)) for f in functions]
     except (OSError, ValueError, RuntimeError):
         return None
-    same = (loaded.n_in() == function.n_in() and loaded.n_out() == function.n_out()
-            and all(loaded.sparsity_in(i) == function.sparsity_in(i) for i in range(function.n_in()))
-            and all(loaded.sparsity_out(i) == function.sparsity_out(i) for i in range(function.n_out())))
+    same = all(_same_signature(a, b) for a, b in zip(loaded, functions))
     return loaded if same else None
 
 
-def _build(function: ca.Function, library: Path, key: str, compiler: tuple[str, ...]) -> None:
-    """Generate C for ``function`` and its forward derivative, compile it, and rename the library and its record
-    into place (the caller holds the entry's lock)."""
+def _same_signature(loaded: ca.Function, function: ca.Function) -> bool:
+    return (loaded.n_in() == function.n_in() and loaded.n_out() == function.n_out()
+            and all(loaded.sparsity_in(i) == function.sparsity_in(i) for i in range(function.n_in()))
+            and all(loaded.sparsity_out(i) == function.sparsity_out(i) for i in range(function.n_out())))
+
+
+def _build(name: str, functions: list[ca.Function], library: Path, key: str, compiler: tuple[str, ...]) -> None:
+    """Generate C for ``functions``, compile them into one library, and rename the library and its record into
+    place (the caller holds the entry's lock)."""
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as work:
-        source = f"{function.name()}.c"
+        source = f"{name}.c"
         generator = ca.CodeGenerator(source, {"with_header": False})
-        generator.add(function)
-        generator.add(function.forward(1))  # CasADi builds the solver's Jacobians from it
+        for function in functions:
+            generator.add(function)
         generator.generate(work + os.sep)
         built = Path(work) / "library.so"
         subprocess.run([*compiler, *FLAGS, "-o", str(built), str(Path(work) / source), "-lm"],
                        check=True, capture_output=True, text=True)
         built.chmod(0o700)
-        record = {"key": key, "function": function.name(), "casadi": ca.__version__,
+        record = {"key": key, "function": name, "functions": [f.name() for f in functions], "casadi": ca.__version__,
                   "compiler": list(_compiler_identity(compiler)), "flags": list(FLAGS),
                   "sha256": hashlib.sha256(built.read_bytes()).hexdigest(),
                   "build_time_s": time.perf_counter() - start, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}

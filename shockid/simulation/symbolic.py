@@ -63,8 +63,11 @@ class SymbolicRig:
         rates, outputs = self.model.equations(state, self.v, p, temperature_rate)
         return ca.vertcat(*[r / s for r, s in zip(rates, self.model.state_scales)]), outputs["force"] * self.v
 
-    def sine_integrator(self, cycles: int, points_per_cycle: int, settings: SolverSettings) -> ca.Function:
-        """Integrator over ``cycles`` periods in normalised time; parameters ``[p; amplitude; frequency]``."""
+    def sine_states(self, cycles: int, points_per_cycle: int, settings: SolverSettings) -> tuple[ca.Function, ca.Function]:
+        """The CVODES/IDAS integrator of ``[z; work / WORK_SCALE]`` over ``cycles`` periods in normalised time,
+        sampled ``points_per_cycle`` times per cycle, and the function of its constants: its parameter vector is
+        ``[p; amplitude; frequency; constants([p; amplitude; frequency])]``. Its ``stats()`` after a call are the
+        solver's counts (steps, right-hand sides, Jacobians); :meth:`sine_integrator` wraps it."""
         tau = ca.SX.sym("tau")
         amplitude, frequency = ca.SX.sym("amplitude"), ca.SX.sym("frequency")
         velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
@@ -72,9 +75,12 @@ class SymbolicRig:
                            ca.substitute(self.power, self.v, velocity) / WORK_SCALE) / frequency
         grid = np.linspace(0.0, cycles, cycles * points_per_cycle + 1)
         parameters = ca.vertcat(self.p, amplitude, frequency)
-        integrator, constants_of = self._states_integrator("sine", settings, rates, parameters, ca.SX(0, 1),
-                                                           grid, tau)
-        x0, p = ca.MX.sym("x0", self.z.shape[0]), ca.MX.sym("p", parameters.shape[0])
+        return self._states_integrator("sine", settings, rates, parameters, ca.SX(0, 1), grid, tau)
+
+    def sine_integrator(self, cycles: int, points_per_cycle: int, settings: SolverSettings) -> ca.Function:
+        """Integrator over ``cycles`` periods in normalised time; parameters ``[p; amplitude; frequency]``."""
+        integrator, constants_of = self.sine_states(cycles, points_per_cycle, settings)
+        x0, p = ca.MX.sym("x0", self.z.shape[0]), ca.MX.sym("p", constants_of.size1_in(0))
         states = integrator(x0=ca.vertcat(x0, 0), p=ca.vertcat(p, constants_of(p)))["xf"]
         return self._integrator_layout("sine", [x0, p], ["x0", "p"], states)
 
