@@ -74,6 +74,7 @@ class Measurement:
             what = "repeats" if steps[i - 1] == 0 else "goes back"
             raise InputError(f"{source}: time {what} at sample {i} ({time[i]:.9g} s after {time[i - 1]:.9g} s); "
                              "expected strictly increasing time")
+        del steps
         stroke = float(np.ptp(displacement))
         if stroke < MIN_STROKE:
             raise InputError(f"{source}: zero stroke (displacement varies by {stroke:.3g} m); "
@@ -132,15 +133,12 @@ class Measurement:
     def energy_per_cycle(self) -> float:
         """Work ``integral F dx`` per kept cycle [J], each cycle closed on its first sample (trapezoids);
         a passive damper dissipates (positive)."""
-        work = []
-        for a, b in (self.cycles.bounds[i] for i in self.cycles.kept):
-            f, x = np.r_[self.force[a:b], self.force[a]], np.r_[self.displacement[a:b], self.displacement[a]]
-            work.append(np.trapezoid(f, x))
-        return float(np.mean(work))
+        return float(np.mean(cycle_work(self.displacement, self.force,
+                                        [self.cycles.bounds[i] for i in self.cycles.kept])))
 
     def _polarity_warnings(self) -> list[str]:
         k = self.kept
-        r = float(np.corrcoef(self.velocity[k], self.force[k])[0, 1]) if np.ptp(self.force[k]) > 0 else 0.0
+        r = correlation(self.velocity[k], self.force[k]) if np.ptp(self.force[k]) > 0 else 0.0
         energy = self.energy_per_cycle
         # the work of a force of this range in phase with the velocity; a spring force does ~0 work
         in_phase_work = np.pi * self.amplitude * np.ptp(self.force[k]) / 2
@@ -195,6 +193,30 @@ class Measurement:
             columns["temperature [K]"] = self.temperature
         columns["kept"] = kept
         return pd.DataFrame(columns)
+
+
+def cycle_work(x: np.ndarray, force: np.ndarray, bounds: list[tuple[int, int]]) -> np.ndarray:
+    """Work ``integral F dx`` [J] over each of consecutive cycles ``bounds`` (sample ranges, each
+    ending where the next starts), each closed on its first sample: trapezoids, in one pass."""
+    starts = np.array([a for a, _ in bounds])
+    first, end = int(starts[0]), bounds[-1][1]
+    x, force = x[first:end], force[first:end]
+    starts -= first
+    ends = np.r_[starts[1:], x.size]
+    terms = np.empty(x.size)
+    np.add(force[1:], force[:-1], out=terms[:-1])
+    terms[:-1] *= np.diff(x)
+    terms[:-1] /= 2.0
+    last = ends - 1  # the segment from a cycle's last sample back to its first closes it
+    terms[last] = (x[starts] - x[last]) * (force[starts] + force[last]) / 2.0
+    return np.add.reduceat(terms, starts)
+
+
+def correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation coefficient of ``a`` and ``b`` (as ``numpy.corrcoef``, without its copies)."""
+    a, b = a - a.mean(), b - b.mean()
+    r = np.einsum("i,i", a, b) / np.sqrt(np.einsum("i,i", a, a) * np.einsum("i,i", b, b))
+    return float(np.clip(r, -1.0, 1.0))
 
 
 def _vector(values, name: str, source: str) -> np.ndarray:

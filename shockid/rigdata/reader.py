@@ -48,18 +48,26 @@ def read_rig_file(path: str | Path, columns: str | None = None, sign: str | None
     mapping = parse_mapping(columns)
     if parser not in PARSERS:
         raise InputError(f"parser '{parser}': expected {' or '.join(PARSERS)}")
-    options = {"discard_cycles": discard_cycles, "recenter": recenter}
-    table = fast_table(path) if parser == "auto" else None
-    if table is not None:
+    columns = None
+    if parser == "auto":
         try:
-            return _measurement(table, mapping, sign, **options)
+            columns = _checked_columns(fast_table(path), mapping, sign)
         except NeedsCarefulParser:
             pass  # the careful parser reads it again and says exactly what and where
-    return _measurement(parse_table(path), mapping, sign, **options)
+    if columns is None:
+        columns = _checked_columns(parse_table(path), mapping, sign)
+    # the table (its cells) is gone by now: only the SI columns stay for the analysis
+    values, metadata = columns
+    return Measurement.from_arrays(values.pop("time"), values.pop("displacement"), values.pop("force"),
+                                   values.pop("velocity", None), values.pop("temperature", None), **metadata,
+                                   discard_cycles=discard_cycles, recenter=recenter)
 
 
-def _measurement(table: RigTable | FastTable, mapping: dict, sign: str | None, **options) -> Measurement:
-    """The checked :class:`Measurement` of a parsed table (see :func:`read_rig_file`)."""
+def _checked_columns(table: RigTable | FastTable | None, mapping: dict, sign: str | None) -> tuple[dict, dict] | None:
+    """The SI, compression-positive columns of a parsed table by role, and the
+    :meth:`Measurement.from_arrays` metadata (see :func:`read_rig_file`); ``None`` for no table."""
+    if table is None:
+        return None
     path = table.path
     found = resolve_columns(table.labels, table.units_row, table.n_fields, mapping)
     missing = [role for role in REQUIRED_ROLES if role not in found]
@@ -85,12 +93,9 @@ def _measurement(table: RigTable | FastTable, mapping: dict, sign: str | None, *
     if declared == "extension-positive":
         for role in ("displacement", "velocity", "force"):
             if role in values:
-                values[role] = -values[role]
-    return Measurement.from_arrays(
-        values["time"], values["displacement"], values["force"], values.get("velocity"),
-        values.get("temperature"), source=str(path), **options, sign_convention=declared,
-        sign_source=sign_source, warnings=warnings, columns=[found[role].describe() for role in found],
-    )
+                np.negative(values[role], out=values[role])
+    return values, {"source": str(path), "sign_convention": declared, "sign_source": sign_source,
+                    "warnings": warnings, "columns": [found[role].describe() for role in found]}
 
 
 def read_rig_series(paths_or_folder, columns: str | None = None, sign: str | None = None,
@@ -135,7 +140,9 @@ def _column_values(table: RigTable | FastTable, column: Column, warnings: list[s
         raise InputError(f"{table.path}: {column.describe()}: {err}") from None
     if column.unit is None:
         warnings.append(f"no unit for {column.describe()}: read as {SI_OF_ROLE[column.role]}")
-    return table.numbers(column.index) * factor + offset
+    values = table.numbers(column.index) * factor  # a new array: the table's own stays as parsed
+    values += offset
+    return values
 
 
 def _check_time(table: RigTable | FastTable, column: Column, time: np.ndarray) -> None:

@@ -96,7 +96,8 @@ def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -
     half_width = 0.5 / (time[-1] - time[0])
     low, high = max(guess - half_width, 0.5 * guess), guess + half_width
     stride = max(1, time.size // MAX_REFINE_SAMPLES)  # long records: refine on every n-th sample
-    best = minimize_scalar(lambda f: _linear_sine_rss(time[::stride], x[::stride], f, t0), bounds=(low, high),
+    time, x = np.ascontiguousarray(time[::stride]), np.ascontiguousarray(x[::stride])  # copied once, not per call
+    best = minimize_scalar(lambda f: _linear_sine_rss(time, x, f, t0), bounds=(low, high),
                            method="bounded", options={"xatol": 1e-10 * guess})
     return float(best.x)
 
@@ -109,17 +110,17 @@ def linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) ->
     phase = (2 * np.pi * frequency) * (time - t0)
     sin, cos = np.sin(phase), np.cos(phase)
     del phase
-    n = float(time.size)
-    sums = np.array([sin.sum(), cos.sum()])
-    gram = np.array([[sin @ sin, sin @ cos, sums[0]], [sin @ cos, cos @ cos, sums[1]], [sums[0], sums[1], n]])
-    a, b, offset = np.linalg.solve(gram, np.array([sin @ x, cos @ x, x.sum()]))
+    dot = lambda u, v: np.einsum("i,i", u, v)  # noqa: E731 (no BLAS threads for one pass)
+    ss, sc, cc, s1, c1 = dot(sin, sin), dot(sin, cos), dot(cos, cos), sin.sum(), cos.sum()
+    gram = np.array([[ss, sc, s1], [sc, cc, c1], [s1, c1, float(time.size)]])
+    a, b, offset = np.linalg.solve(gram, np.array([dot(sin, x), dot(cos, x), x.sum()]))
     sin *= a
     cos *= b
     sin += cos
     del cos
     sin += offset
     np.subtract(x, sin, out=sin)
-    rss = float(sin @ sin)
+    rss = float(dot(sin, sin))
     amplitude = float(np.hypot(a, b))
     residual = float(np.sqrt(rss / x.size) / amplitude) if amplitude > 0 else float("inf")
     return SineFit(frequency, amplitude, float(np.arctan2(b, a)), float(offset), t0, residual)
@@ -138,20 +139,25 @@ def window_samples(sample_interval: float, frequency: float, share: float = WIND
 
 
 FFT_WINDOW = 32  # windows of more samples are convolved by FFT (direct cost ~ samples x window)
+FFT_CHUNK = 1 << 18  # samples convolved at a time
 
 
 def savgol(values: np.ndarray, window: int, deriv: int, delta: float) -> np.ndarray:
     """``scipy.signal.savgol_filter(values, window, POLYORDER, deriv, delta, mode='interp')``.
 
-    Long windows convolve the interior by FFT, overlap-add (the same sums to rounding, ~1e-14 of
-    the signal's scale, in O(n log window) instead of O(n window)); the edges are scipy's own
-    polynomial fits."""
+    Long windows convolve the interior by FFT, overlap-add, in chunks (the same sums to rounding,
+    ~1e-14 of the signal's scale, in O(n log window) instead of O(n window)); the edges are
+    scipy's own polynomial fits."""
     from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
 
     if window <= FFT_WINDOW or values.size < 4 * window:
         return savgol_filter(values, window, POLYORDER, deriv=deriv, delta=delta, mode="interp")
-    out = oaconvolve(values, savgol_coeffs(window, POLYORDER, deriv=deriv, delta=delta, use="conv"), mode="same")
+    coeffs = savgol_coeffs(window, POLYORDER, deriv=deriv, delta=delta, use="conv")
     half = window // 2
+    out = np.empty_like(values)
+    for start in range(half, values.size - half, FFT_CHUNK):  # in chunks: a few chunks' memory at a time
+        stop = min(start + FFT_CHUNK, values.size - half)
+        out[start:stop] = oaconvolve(values[start - half:stop + half], coeffs, mode="valid")
     out[:half] = savgol_filter(values[:window], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[:half]
     out[-half:] = savgol_filter(values[-window:], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[-half:]
     return out
@@ -169,5 +175,5 @@ def smooth(time: np.ndarray, values: np.ndarray, frequency: float, deriv: int = 
     window = min(window_samples(dt, frequency), grid.size if grid.size % 2 else grid.size - 1)
     if window <= POLYORDER:
         raise ValueError("too few samples to smooth")  # callers check the sample count first
-    filtered = savgol(np.interp(grid, time, values), window, deriv, dt)
+    filtered = savgol(np.interp(grid, time, values), window, deriv, dt)  # the resampled values are freed
     return np.interp(time, grid, filtered)

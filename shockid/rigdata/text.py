@@ -38,6 +38,7 @@ FAST_DELIMITERS = (",", ";", "\t")
 HEAD_BYTES = 1 << 16  # the fast path reads this much of the start and of the end of a file
 CHECK_BYTES = 1 << 20  # chunk of the data block checked at a time
 _CLEAN_BYTES = bytes([9, 10, 13]) + bytes(range(32, 127))  # all a fast-path data block may hold
+_CONTROL_BYTES = bytes(b for b in range(32) if b not in (9, 10, 12, 13))  # in a text file, a sign of binary
 _OTHER_LINE_BREAKS = "\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"  # str.splitlines breaks pandas does not know
 _LINE_BREAK = re.compile(rb"\r\n|\r|\n")
 
@@ -168,7 +169,7 @@ class _Layout:
 
 
 def _looks_binary(head: bytes) -> bool:
-    controls = sum(b < 32 and b not in (9, 10, 13, 12) for b in head)
+    controls = len(head) - len(head.translate(None, _CONTROL_BYTES))
     return b"\x00" in head or controls > len(head) / 100
 
 
