@@ -8,7 +8,12 @@ travel. One discarded start-up cycle and two kept ones, 200 samples per cycle, r
 topology's ``equations`` evaluated with numpy floats), on the same scaled states, with the same
 tolerances and its own finite-difference Jacobian. Build time (graph, integrator, compilation) is
 measured apart from integration time; CasADi timings are the best of ``--repeats`` interleaved
-runs (the median is printed too). Usage::
+runs (the median is printed too): wall time of the integrator call (the goal's measure) and the
+process CPU time (``time.process_time``) of the whole ``DamperRig.sine`` call, steadier than wall
+time on a machine shared with other work. Each case also reports the solver's counts per cycle
+(steps, right-hand sides, Jacobians) and its error against a reference integrated at rtol 1e-10,
+atol 1e-12: the largest force difference over the kept loop relative to the peak force, the
+relative error of either peak force, and of the energy per cycle. Usage::
 
     python scripts/bench_simulate.py [--json] [--repeats 20] [--topology NAME]
 """
@@ -30,8 +35,9 @@ from shockid.simulation.settings import SolverSettings
 from shockid.simulation.symbolic import WORK_SCALE, SymbolicRig
 
 RTOL, ATOL = 1e-6, 1e-8
+REFERENCE_RTOL, REFERENCE_ATOL = 1e-10, 1e-12
 KEPT, DISCARD, POINTS = 2, 1, 200
-GOAL_MS_PER_CYCLE, GOAL_SPEEDUP = 1.5, 50.0  # issue 2: under 1.5 ms per cycle, 50 x scipy BDF
+GOAL_MS_PER_CYCLE, GOAL_SPEEDUP = 0.6, 150.0  # issue 13: at most 0.6 ms per cycle, 150 x scipy BDF
 PEAK_VELOCITY, LARGEST_AMPLITUDE = 2 * math.pi * 0.05 * 2.0, 0.05  # m/s, m: the CLI's 50 mm at 2 Hz
 CASADI_CASES = (("cvodes", False), ("cvodes", True), ("idas", False), ("idas", True))
 
@@ -47,22 +53,58 @@ def sine_test(params) -> tuple[float, float]:
     return amplitude, PEAK_VELOCITY / (2 * math.pi * amplitude)
 
 
-def casadi_cases(params, amplitude: float, frequency: float, repeats: int) -> list[dict]:
+def timed_sine(rig: DamperRig, amplitude: float, frequency: float):
+    """The sine result and the process CPU time [s] of the whole call."""
+    start = time.process_time()
+    result = sine(rig, amplitude, frequency)
+    return result, time.process_time() - start
+
+
+def solver_counts(rig: DamperRig, amplitude: float, frequency: float) -> dict:
+    """CVODES/IDAS counts per simulated cycle of one run of the benchmark sine."""
+    cycles = KEPT + DISCARD
+    integrator, constants_of = rig.symbolic.sine_states(cycles, POINTS, rig.settings)
+    p = np.concatenate([rig.values, [amplitude, frequency]])
+    x0 = np.append(np.asarray(rig.symbolic.initial(rig.values)).ravel(), 0.0)
+    integrator(x0=x0, p=np.concatenate([p, np.asarray(constants_of(p)).ravel()]))
+    stats = integrator.stats()
+    return {"steps_per_cycle": stats["nsteps"] / cycles, "rhs_per_cycle": stats["nfevals"] / cycles,
+            "jacobians_per_cycle": stats.get("n_call_jacF", stats["nlinsetups"]) / cycles,
+            "error_test_failures_per_cycle": stats["netfails"] / cycles}
+
+
+def errors(result, reference) -> dict:
+    """Errors of a sine result against the tight-tolerance reference (same sample times)."""
+    scale = np.max(np.abs(reference.force))
+    return {"loop_error": float(np.max(np.abs(result.force - reference.force)) / scale),
+            "peak_error": max(abs(result.peak_compression_force / reference.peak_compression_force - 1),
+                              abs(result.peak_rebound_force / reference.peak_rebound_force - 1)),
+            "energy_error": abs(result.energy_per_cycle / reference.energy_per_cycle - 1)}
+
+
+def casadi_cases(params, amplitude: float, frequency: float, repeats: int, reference) -> list[dict]:
     """Build each case once (timed), then integrate in ``repeats`` rounds through the public
     :class:`DamperRig`, one run per case and round, so that machine load affects all cases alike."""
     rigs = [DamperRig(params, SolverSettings(method=method, rtol=RTOL, atol=ATOL, jit=jit))
             for method, jit in CASADI_CASES]
     firsts = [sine(rig, amplitude, frequency) for rig in rigs]
-    walls = np.array([[sine(rig, amplitude, frequency).wall_time_s for rig in rigs] for _ in range(repeats)])
+    runs = [[timed_sine(rig, amplitude, frequency) for rig in rigs] for _ in range(repeats)]
+    walls = np.array([[result.wall_time_s for result, _ in round_] for round_ in runs])
+    cpus = np.array([[cpu for _, cpu in round_] for round_ in runs])
+    cycles = KEPT + DISCARD
     return [{
         "name": f"casadi {method}" + (" jit" if jit else ""),
         "build_s": first.build_time_s,
-        "ms_per_cycle": float(walls[:, i].min()) / (KEPT + DISCARD) * 1e3,
-        "ms_per_cycle_median": float(np.median(walls[:, i])) / (KEPT + DISCARD) * 1e3,
+        "ms_per_cycle": float(walls[:, i].min()) / cycles * 1e3,
+        "ms_per_cycle_median": float(np.median(walls[:, i])) / cycles * 1e3,
+        "cpu_ms_per_cycle": float(cpus[:, i].min()) / cycles * 1e3,
+        "cpu_ms_per_cycle_median": float(np.median(cpus[:, i])) / cycles * 1e3,
         "peak_compression_force_N": first.peak_compression_force,
         "peak_rebound_force_N": first.peak_rebound_force,
         "energy_per_cycle_J": first.energy_per_cycle,
-    } for i, ((method, jit), first) in enumerate(zip(CASADI_CASES, firsts))]
+        **solver_counts(rig, amplitude, frequency),
+        **errors(first, reference),
+    } for i, ((method, jit), first, rig) in enumerate(zip(CASADI_CASES, firsts, rigs))]
 
 
 def scipy_bdf_case(params, amplitude: float, frequency: float) -> dict:
@@ -82,9 +124,9 @@ def scipy_bdf_case(params, amplitude: float, frequency: float) -> dict:
     cycles = KEPT + DISCARD
     grid = np.linspace(0.0, cycles, cycles * POINTS + 1)
     y0 = np.append(np.array(model.initial_state(values), dtype=float) / scales, 0.0)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     sol = solve_ivp(rhs, (0.0, cycles), y0, method="BDF", t_eval=grid, rtol=RTOL, atol=ATOL)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     if not sol.success:
         raise RuntimeError(f"scipy BDF failed: {sol.message}")
     keep = grid >= DISCARD - 1e-12
@@ -96,6 +138,8 @@ def scipy_bdf_case(params, amplitude: float, frequency: float) -> dict:
         "build_s": 0.0,
         "ms_per_cycle": wall / cycles * 1e3,
         "ms_per_cycle_median": wall / cycles * 1e3,
+        "cpu_ms_per_cycle": cpu / cycles * 1e3,
+        "cpu_ms_per_cycle_median": cpu / cycles * 1e3,
         "peak_compression_force_N": float(max(force.max(), 0.0)),
         "peak_rebound_force_N": float(max(-force.min(), 0.0)),
         "energy_per_cycle_J": float((work[-1] - work[0]) / KEPT),
@@ -122,17 +166,20 @@ def run(topology: str, repeats: int) -> dict:
     params = default_parameters(topology)
     amplitude, frequency = sine_test(params)
     graph = graph_build_time(params)
-    cases = casadi_cases(params, amplitude, frequency, repeats)
+    reference = sine(DamperRig(params, SolverSettings(rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL)), amplitude, frequency)
+    cases = casadi_cases(params, amplitude, frequency, repeats, reference)
     cases.append(scipy_bdf_case(params, amplitude, frequency))
-    baseline = cases[-1]["ms_per_cycle"]
+    baseline, cpu_baseline = cases[-1]["ms_per_cycle"], cases[-1]["cpu_ms_per_cycle"]
     for case in cases:
         case["speedup_vs_scipy_bdf"] = baseline / case["ms_per_cycle"]
-        case["meets_goal"] = case["ms_per_cycle"] < GOAL_MS_PER_CYCLE and case["speedup_vs_scipy_bdf"] >= GOAL_SPEEDUP
+        case["cpu_speedup_vs_scipy_bdf"] = cpu_baseline / case["cpu_ms_per_cycle"]
+        case["meets_goal"] = case["ms_per_cycle"] <= GOAL_MS_PER_CYCLE and case["speedup_vs_scipy_bdf"] >= GOAL_SPEEDUP
     difference = peak_agreement(cases)
     return {
         "topology": topology,
         "test": {"amplitude_m": amplitude, "frequency_Hz": frequency, "cycles_simulated": KEPT + DISCARD,
-                 "points_per_cycle": POINTS, "rtol": RTOL, "atol": ATOL, "repeats": repeats},
+                 "points_per_cycle": POINTS, "rtol": RTOL, "atol": ATOL, "repeats": repeats,
+                 "reference_rtol": REFERENCE_RTOL, "reference_atol": REFERENCE_ATOL},
         "model_graph_build_s": graph,
         "cases": cases,
         "max_peak_force_relative_difference": difference,
@@ -146,12 +193,18 @@ def print_table(report: dict) -> None:
           f"simulated, rtol {test['rtol']:g}, best of {test['repeats']} (scipy: one run)")
     print(f"model graph build (once, shared): {report['model_graph_build_s'] * 1e3:.0f} ms; "
           "build s below: integrator construction (and C compilation with jit)")
-    print(f"{'case':<24}{'build s':>9}{'ms/cycle':>10}{'median':>9}{'x BDF':>8}{'F_comp N':>11}{'F_reb N':>10}")
+    print(f"{'case':<22}{'build s':>8}{'ms/cycle':>10}{'median':>10}{'cpu ms':>10}{'x BDF':>7}{'cpu x':>7}"
+          f"{'steps':>6}{'rhs':>6}{'jac':>5}{'loop err':>9}{'peak err':>9}{'F_comp N':>9}{'F_reb N':>9}")
     for c in report["cases"]:
-        print(f"{c['name']:<24}{c['build_s']:>9.3f}{c['ms_per_cycle']:>10.3f}{c['ms_per_cycle_median']:>9.3f}"
-              f"{c['speedup_vs_scipy_bdf']:>8.1f}{c['peak_compression_force_N']:>11.2f}{c['peak_rebound_force_N']:>10.2f}")
+        counts = (f"{c['steps_per_cycle']:>6.0f}{c['rhs_per_cycle']:>6.0f}{c['jacobians_per_cycle']:>5.0f}"
+                  f"{c['loop_error']:>9.1e}{c['peak_error']:>9.1e}" if "loop_error" in c else f"{'':>35}")
+        print(f"{c['name']:<22}{c['build_s']:>8.3f}{c['ms_per_cycle']:>10.3f}{c['ms_per_cycle_median']:>10.3f}"
+              f"{c['cpu_ms_per_cycle']:>10.3f}{c['speedup_vs_scipy_bdf']:>7.0f}{c['cpu_speedup_vs_scipy_bdf']:>7.0f}"
+              f"{counts}{c['peak_compression_force_N']:>9.2f}{c['peak_rebound_force_N']:>9.2f}")
+    print(f"ms/cycle, median: wall time of the integrator call; cpu ms: process CPU time of the whole sine call; "
+          f"steps, rhs, jac: per cycle; errors against rtol {test['reference_rtol']:g}")
     meeting = [c["name"] for c in report["cases"] if c["meets_goal"]]
-    print(f"goal (< {GOAL_MS_PER_CYCLE:g} ms per cycle and >= {GOAL_SPEEDUP:g} x scipy BDF) met by: "
+    print(f"goal (<= {GOAL_MS_PER_CYCLE:g} ms per cycle and >= {GOAL_SPEEDUP:g} x scipy BDF) met by: "
           + (", ".join(meeting) if meeting else "none"))
     verdict = "agree" if report["peaks_agree"] else "DISAGREE"
     print(f"peak forces {verdict}: largest relative difference {report['max_peak_force_relative_difference']:.1e}")

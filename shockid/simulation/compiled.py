@@ -6,7 +6,8 @@ factorises). Both are built from the DAE's SX (or MX) graph exactly as CasADi bu
 (``Function.factory`` with the integrator's own names), generated as C, compiled to one shared
 library and loaded with ``casadi.external``; the integrator is then built on the symbolic DAE with
 the compiled pair in its function cache (the ``cache`` option), so it calls them directly, and its
-other functions (derivatives of the integrator, used rarely) stay interpreted. Measured
+other functions stay interpreted: derivatives of the integrator (forward and adjoint sensitivities,
+used rarely) are built from the symbolic DAE. Measured
 (``scripts/bench_simulate.py``): 1.5 times faster per step than integrating a compiled DAE
 function, whose Jacobian CasADi assembles by colouring from forward derivatives through an MX
 wrapper. The library is kept in the cache directory under a key that hashes the serialized
@@ -74,8 +75,10 @@ def build_integrator(name: str, settings: SolverSettings, dae: dict, t0: float, 
     oracle = dae_function(name, dae)
     options = {**settings.casadi_options(), **(options or {})}
     functions = compiled_solver_functions(oracle) if settings.jit else None
-    if functions:
+    if functions:  # derivatives of the integrator build their own functions from the oracle (the compiled
+        # ones have no derivatives; without the empty cache the augmented integrator would inherit them)
         options["cache"] = functions
+        options["augmented_options"] = {**options.get("augmented_options", {}), "cache": {}}
     return ca.integrator(name, settings.method, oracle, t0, list(grid), options)
 
 
