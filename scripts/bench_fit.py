@@ -4,9 +4,13 @@ Compares, in one run and on the same seeded synthetic data (0.5 % force noise), 
 trust-region least squares (exact forward sensitivities, the default), shockid's IPOPT with the
 Gauss-Newton Hessian, and the baseline a user might write: scipy ``least_squares`` with a
 finite-difference Jacobian over ``solve_ivp`` (BDF) with a numpy right-hand side of the same
-equations. Prints wall time, iterations and the ratios. Usage::
+equations. Prints wall time, process CPU time (``time.process_time``, all threads: steadier than
+wall time on a shared machine), iterations and the ratios. The trf fit runs twice: with the default
+settings (the compiled right-hand side and Jacobian) and interpreted (``jit=False``), as the
+in-run baseline of the compiled path; ``--accuracy`` adds a trf fit at rtol 1e-10 and prints how far
+the default fit's estimates are from it. Usage::
 
-    python scripts/bench_fit.py [--json] [--skip-baseline]
+    python scripts/bench_fit.py [--json] [--skip-baseline] [--skip-ipopt] [--accuracy]
 
 The baseline takes a few minutes.
 """
@@ -31,7 +35,8 @@ FREE = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_ar
         "compression_valve.bleed_area")
 TESTS = ((0.05, 1.0), (0.05, 2.0), (0.05, 4.0), (0.05, 6.0))
 SAMPLES_PER_CYCLE = 128
-GOAL_SECONDS, GOAL_SPEEDUP = 5.0, 20.0
+GOAL_SECONDS, GOAL_SPEEDUP = 1.0, 20.0  # issue 13: at most 1 s; issue 2: 20 x the baseline
+FIT_TOLERANCES = {"rtol": 1e-7, "atol": 1e-9}  # FitProblem's default settings
 
 
 def truth():
@@ -61,16 +66,21 @@ def start_point(t, factor: float = 1.3):
     return with_values(t, values)
 
 
-def shockid_case(loops, start, method: str) -> dict:
-    problem = FitProblem(loops, initial=start, free=FREE)
-    fit(FitProblem(loops[:1], initial=start, free=FREE), max_iterations=1)  # build the integrators
+def shockid_case(loops, start, method: str, settings: SolverSettings | None = None, label: str = "") -> dict:
+    settings = settings or SolverSettings(**FIT_TOLERANCES)
+    problem = FitProblem(loops, initial=start, free=FREE, settings=settings)
     t0 = time.perf_counter()
+    fit(FitProblem(loops[:1], initial=start, free=FREE, settings=settings), max_iterations=1)  # build the integrators
+    build = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
     result = fit(problem, method=method)
-    wall = time.perf_counter() - t0
-    return {"name": f"shockid {method}", "wall_time_s": wall, "iterations": result.iterations,
-            "evaluations": result.evaluations, "converged": result.converged,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"name": f"shockid {method}{label}", "wall_time_s": wall, "cpu_time_s": cpu, "build_s": build,
+            "iterations": result.iterations, "evaluations": result.evaluations, "converged": result.converged,
             "cost": float(sum(t.nrmse ** 2 for t in result.tests)),
-            "gas.charge_pressure": result.estimates["gas.charge_pressure"].value}
+            "gas.charge_pressure": result.estimates["gas.charge_pressure"].value,
+            "estimates": {name: (result.estimates[name].value, result.estimates[name].stderr)
+                          for name in FREE if name in result.estimates}}
 
 
 def baseline_case(loops, start) -> dict:
@@ -105,33 +115,50 @@ def baseline_case(loops, start) -> dict:
         return np.concatenate([(loop_force(values, loop) - loop.force) * w for loop, w in zip(loops, weights)])
 
     lower, upper = problem.theta_bounds()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = least_squares(residual, np.zeros(len(FREE)), jac="2-point", bounds=(lower, upper), method="trf",
                         x_scale=1.0, ftol=1e-10, xtol=1e-8, max_nfev=60)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     gas = problem.free_parameters[0].value(sol.x[0])
-    return {"name": "baseline scipy least_squares + solve_ivp BDF", "wall_time_s": wall,
+    return {"name": "baseline scipy least_squares + solve_ivp BDF", "wall_time_s": wall, "cpu_time_s": cpu,
             "iterations": int(sol.nfev), "evaluations": int(sol.nfev * (1 + len(FREE))),
             "converged": bool(sol.success), "cost": float(2 * sol.cost / len(loops)), "gas.charge_pressure": gas}
+
+
+def estimate_differences(case: dict, reference: dict) -> dict:
+    """Per free parameter: |estimate - reference estimate| in the reference's standard errors."""
+    return {name: abs(value - reference["estimates"][name][0]) / reference["estimates"][name][1]
+            for name, (value, _) in case["estimates"].items()
+            if isinstance(value, float) and reference["estimates"][name][1]}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--skip-baseline", action="store_true", help="only the two shockid solvers")
+    parser.add_argument("--skip-baseline", action="store_true", help="no scipy baseline (it takes minutes)")
+    parser.add_argument("--skip-ipopt", action="store_true", help="no IPOPT case")
+    parser.add_argument("--accuracy", action="store_true", help="also a trf fit at rtol 1e-10, the estimates' reference")
     args = parser.parse_args()
     t = truth()
     loops = synthetic_loops(t)
     start = start_point(t)
-    cases = [shockid_case(loops, start, "trf"), shockid_case(loops, start, "ipopt")]
+    cases = [shockid_case(loops, start, "trf"),
+             shockid_case(loops, start, "trf", SolverSettings(**FIT_TOLERANCES, jit=False), " interpreted")]
+    if not args.skip_ipopt:
+        cases.append(shockid_case(loops, start, "ipopt"))
     if not args.skip_baseline:
         cases.append(baseline_case(loops, start))
-    reference = cases[0]["wall_time_s"]
+    reference, cpu_reference = cases[0]["wall_time_s"], cases[0]["cpu_time_s"]
     for case in cases:
         case["time_ratio_to_trf"] = case["wall_time_s"] / reference
+        case["cpu_ratio_to_trf"] = case["cpu_time_s"] / cpu_reference
     summary = {"tests": len(loops), "free": list(FREE), "cases": cases,
                "goal": {"seconds": GOAL_SECONDS, "speedup_vs_baseline": GOAL_SPEEDUP},
-               "goal_met_seconds": reference < GOAL_SECONDS}
+               "goal_met_seconds": reference <= GOAL_SECONDS}
+    if args.accuracy:
+        tight = shockid_case(loops, start, "trf", SolverSettings(rtol=1e-10, atol=1e-12), " rtol 1e-10")
+        summary["tight_reference"] = tight
+        summary["estimate_difference_in_standard_errors"] = estimate_differences(cases[0], tight)
     if not args.skip_baseline:
         summary["speedup_vs_baseline"] = cases[-1]["wall_time_s"] / reference
         summary["goal_met_speedup"] = summary["speedup_vs_baseline"] >= GOAL_SPEEDUP
@@ -140,12 +167,18 @@ def main() -> None:
         return
     print(f"{len(loops)} sine tests, {len(FREE)} free parameters, start 30 % off (truth gas charge 450 kPa)")
     for case in cases:
-        print(f"  {case['name']:46s} {case['wall_time_s']:8.2f} s  {case['iterations']:4d} iterations  "
-              f"{case['evaluations']:5d} model runs  x{case['time_ratio_to_trf']:.1f}  "
-              f"gas {case['gas.charge_pressure'] / 1e3:.1f} kPa  {'converged' if case['converged'] else 'NOT converged'}")
+        print(f"  {case['name']:46s} {case['wall_time_s']:7.2f} s wall {case['cpu_time_s']:7.2f} s cpu  "
+              f"{case['iterations']:4d} iterations {case['evaluations']:5d} model runs  x{case['time_ratio_to_trf']:.1f} "
+              f"(cpu x{case['cpu_ratio_to_trf']:.1f})  gas {case['gas.charge_pressure'] / 1e3:.1f} kPa  "
+              f"{'converged' if case['converged'] else 'NOT converged'}")
+    print(f"trf build (integrators, compilation on a cache miss) {cases[0]['build_s']:.2f} s; "
+          f"goal: at most {GOAL_SECONDS:g} s wall: {'met' if summary['goal_met_seconds'] else 'not met'}")
+    if args.accuracy:
+        worst = max(summary["estimate_difference_in_standard_errors"].values())
+        print(f"default-settings estimates vs a fit at rtol 1e-10: at most {worst:.2e} standard errors apart")
     if "speedup_vs_baseline" in summary:
         print(f"shockid trf is {summary['speedup_vs_baseline']:.0f} x faster than the baseline "
-              f"(goal {GOAL_SPEEDUP:.0f} x, under {GOAL_SECONDS:.0f} s)")
+              f"(goal {GOAL_SPEEDUP:.0f} x)")
 
 
 if __name__ == "__main__":
