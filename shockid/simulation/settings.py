@@ -18,7 +18,7 @@ INTEGRATORS = ("cvodes", "idas")
 class SolverSettings:
     """Integrator choice and tolerances (``abstol`` applies to the scaled states: cm, MPa, cm^3, hJ).
 
-    ``jit`` integrates the model's right-hand side compiled to C, built once per model structure and
+    ``jit`` integrates with the model's right-hand side and its Jacobian compiled to C, built once per model structure and
     kept in the on-disk cache (:mod:`shockid.simulation.compiled`); without a C compiler it falls
     back to the interpreted functions with one warning.
     """
@@ -40,7 +40,14 @@ class SolverSettings:
             raise InputError(f"integrator max_steps = {self.max_steps!r} must be a positive integer")
 
     def casadi_options(self) -> dict:
-        """The integrator options of these settings (the compiled right-hand side is chosen apart)."""
+        """The integrator options of these settings (the compiled right-hand side is chosen apart).
+
+        Everything else stays at SUNDIALS' defaults (BDF up to order 5, Newton with the exact sparse
+        Jacobian, CasADi's QR): measured on the twin-tube sine at rtol 1e-6 (issue 13), ``max_order``
+        2-4, Adams, GMRES, csparse or LAPACK LU, ``step0`` and ``nonlin_conv_coeff`` 0.2-0.5 take as
+        many solver calls or more, or at best 6 % fewer with a different error, at the same accuracy
+        (CasADi 3.8's CVODES ignores ``max_multistep_order``; its per-state ``abstolv`` does not exist:
+        the states are scaled instead)."""
         return {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": self.max_steps}
 
 
