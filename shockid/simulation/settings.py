@@ -18,9 +18,9 @@ INTEGRATORS = ("cvodes", "idas")
 class SolverSettings:
     """Integrator choice and tolerances (``abstol`` applies to the scaled states: cm, MPa, cm^3, hJ).
 
-    ``jit`` integrates with the model's right-hand side and its Jacobian compiled to C, built once per model structure and
-    kept in the on-disk cache (:mod:`shockid.simulation.compiled`); without a C compiler it falls
-    back to the interpreted functions with one warning.
+    ``jit`` integrates with the model's right-hand side and its Jacobian compiled to C, built once
+    per model structure and kept in the on-disk cache (:mod:`shockid.simulation.compiled`); without
+    a C compiler it falls back to the interpreted functions with one warning.
     """
 
     method: str = "cvodes"
