@@ -165,15 +165,23 @@ def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analy
     at = (first[:, None] + (np.ceil(start[:, None] - centres - 0.01) + centres - start[:, None]) * period).ravel()
     peak_velocity, force_at_peak = _local_values(time, (velocity, force), at, PEAK_WINDOW * period)
     smoothed = smooth(time, force, analysis.frequency, grid=grid)
-    lo = np.searchsorted(time, at - period / 4, "right").tolist()
-    hi = np.searchsorted(time, at + period / 4, "left").tolist()
-    points = []
-    for i, k in enumerate(np.repeat(kept, 2).tolist()):
-        compression = i % 2 == 0
-        extreme = np.max if compression else np.min
-        points.append(PeakPoint(
-            cycle=k, direction="compression" if compression else "rebound",
-            velocity=float(peak_velocity[i]), force_at_peak_velocity=float(force_at_peak[i]),
-            peak_force=float(extreme(smoothed[lo[i]:hi[i]])) if hi[i] > lo[i] else float("nan"),
-        ))
-    return points
+    lo = np.searchsorted(time, at - period / 4, "right")
+    hi = np.searchsorted(time, at + period / 4, "left")
+    peak_force = np.where(np.arange(at.size) % 2 == 0, _window_extremes(np.maximum, smoothed, lo, hi),
+                          _window_extremes(np.minimum, smoothed, lo, hi))
+    return [PeakPoint(cycle=k, direction="rebound" if i % 2 else "compression", velocity=v, force_at_peak_velocity=f,
+                      peak_force=p)
+            for i, (k, v, f, p) in enumerate(zip(np.repeat(kept, 2).tolist(), peak_velocity.tolist(),
+                                                 force_at_peak.tolist(), peak_force.tolist()))]
+
+
+def _window_extremes(extreme: np.ufunc, values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``extreme`` (``np.maximum`` or ``np.minimum``) of ``values[lo[i]:hi[i]]`` for every window, NaN
+    for an empty one; ``lo`` increasing, windows ending at most at the next one's end."""
+    if lo.size == 0:
+        return np.empty(0)
+    edges = np.column_stack([np.minimum(lo, values.size - 1), np.minimum(hi, values.size - 1)]).ravel()
+    if hi[-1] >= values.size:
+        edges = edges[:-1]  # the last window runs to the end of the record
+    found = extreme.reduceat(values, edges)[::2]
+    return np.where(hi > lo, found, np.nan)

@@ -80,10 +80,11 @@ def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
     return float(frequencies[int(np.argmax(spectrum))])
 
 
-def _linear_sine_rss(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) -> float:
-    """Residual sum of squares of the least-squares sine of ``frequency`` (SVD; the refinement's objective)."""
-    omega = 2 * np.pi * frequency
-    basis = np.column_stack([np.sin(omega * (time - t0)), np.cos(omega * (time - t0)), np.ones_like(time)])
+def _linear_sine_rss(elapsed: np.ndarray, x: np.ndarray, frequency: float) -> float:
+    """Residual sum of squares of the least-squares sine of ``frequency`` through ``x`` at ``elapsed``
+    times since ``t0`` [s] (SVD; the refinement's objective)."""
+    phase = (2 * np.pi * frequency) * elapsed
+    basis = np.column_stack([np.sin(phase), np.cos(phase), np.ones_like(phase)])
     coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
     return float(np.sum((x - basis @ coef) ** 2))
 
@@ -96,8 +97,8 @@ def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -
     half_width = 0.5 / (time[-1] - time[0])
     low, high = max(guess - half_width, 0.5 * guess), guess + half_width
     stride = max(1, time.size // MAX_REFINE_SAMPLES)  # long records: refine on every n-th sample
-    time, x = np.ascontiguousarray(time[::stride]), np.ascontiguousarray(x[::stride])  # copied once, not per call
-    best = minimize_scalar(lambda f: _linear_sine_rss(time, x, f, t0), bounds=(low, high),
+    elapsed, x = time[::stride] - t0, np.ascontiguousarray(x[::stride])  # once, not per evaluation
+    best = minimize_scalar(lambda f: _linear_sine_rss(elapsed, x, f), bounds=(low, high),
                            method="bounded", options={"xatol": 1e-10 * guess})
     return float(best.x)
 

@@ -230,13 +230,16 @@ def _is_data(cells: list[str], decimal_comma: bool) -> bool:
     return sum(numeric(c) for c in cells) > len(cells) / 2
 
 
-def _classify(lines: list[str]) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
-    """Non-blank lines as ``(line number, stripped text)``: the data or header lines, and the comments."""
+def _classify(lines: list[str], limit: int | None = None) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
+    """Non-blank lines as ``(line number, stripped text)``: the data or header lines, and the comments
+    (up to the ``limit``-th data or header line)."""
     numbered, comments = [], []
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
         if line:
             (comments if line.startswith(COMMENT_PREFIXES) else numbered).append((number, line))
+            if len(numbered) == limit:
+                break
     return numbered, comments
 
 
@@ -340,7 +343,7 @@ def _fast_layout(path: Path, head: bytes, tail: bytes, size: int):
     if any(c in text for c in _OTHER_LINE_BREAKS):
         return None
     lines = text.splitlines()
-    numbered, comments = _classify(lines)
+    numbered, comments = _classify(lines, MAX_HEADER_SEARCH)  # all that the layout looks at
     sample = _tail_sample(tail, size <= len(tail), encoding)
     if not numbered or sample is None:
         return None
@@ -366,12 +369,19 @@ def _tail_sample(tail: bytes, from_start: bool, encoding: str) -> list[str] | No
             return None
         tail = tail[cut.end():]
     try:
-        numbered, _ = _classify(tail.decode(encoding).splitlines())
+        lines = tail.decode(encoding).splitlines()
     except UnicodeDecodeError:
         return None
-    if len(numbered) < DELIMITER_SAMPLE and not from_start:
+    sample = []
+    for raw in reversed(lines):
+        line = raw.strip()
+        if line and not line.startswith(COMMENT_PREFIXES):
+            sample.append(line)
+            if len(sample) == DELIMITER_SAMPLE:
+                break
+    if len(sample) < DELIMITER_SAMPLE and not from_start:
         return None
-    return [line for _, line in numbered[-DELIMITER_SAMPLE:]]
+    return sample[::-1]
 
 
 def _pandas_width(raw: str, delimiter: str, n_fields: int) -> int | None:
