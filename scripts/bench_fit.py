@@ -137,7 +137,8 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--skip-baseline", action="store_true", help="no scipy baseline (it takes minutes)")
     parser.add_argument("--skip-ipopt", action="store_true", help="no IPOPT case")
-    parser.add_argument("--accuracy", action="store_true", help="also a trf fit at rtol 1e-10, the estimates' reference")
+    parser.add_argument("--accuracy", action="store_true",
+                        help="also a trf fit at rtol 1e-10, the estimates' reference")
     args = parser.parse_args()
     t = truth()
     loops = synthetic_loops(t)
@@ -168,7 +169,8 @@ def main() -> None:
     print(f"{len(loops)} sine tests, {len(FREE)} free parameters, start 30 % off (truth gas charge 450 kPa)")
     for case in cases:
         print(f"  {case['name']:46s} {case['wall_time_s']:7.2f} s wall {case['cpu_time_s']:7.2f} s cpu  "
-              f"{case['iterations']:4d} iterations {case['evaluations']:5d} model runs  x{case['time_ratio_to_trf']:.1f} "
+              f"{case['iterations']:4d} iterations {case['evaluations']:5d} model runs  "
+              f"x{case['time_ratio_to_trf']:.1f} "
               f"(cpu x{case['cpu_ratio_to_trf']:.1f})  gas {case['gas.charge_pressure'] / 1e3:.1f} kPa  "
               f"{'converged' if case['converged'] else 'NOT converged'}")
     print(f"trf build (integrators, compilation on a cache miss) {cases[0]['build_s']:.2f} s; "

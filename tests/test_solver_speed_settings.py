@@ -22,8 +22,8 @@ needs_compiler = pytest.mark.skipif(shutil.which("cc") is None and shutil.which(
 
 # measured on the bundled sets at rtol 1e-6, atol 1e-8: loop error at most 1.1e-5 of the peak force, peak forces
 # 2.4e-6, energy 3.5e-6 (twin tube; monotube and through-flow lower); at rtol 1e-5 the loop error is 5e-5 to
-# 1.2e-4 and the energy error 3e-5 to 5e-5, so these bounds fail on a tenfold looser tolerance; they leave a factor of about 3.5 for other machines'
-# rounding
+# 1.2e-4 and the energy error 3e-5 to 5e-5, so these bounds fail on a tenfold looser tolerance; they leave a
+# factor of about 3.5 for other machines' rounding
 LOOP_ERROR, PEAK_ERROR, ENERGY_ERROR = 4e-5, 1e-5, 2e-5
 
 
@@ -72,7 +72,8 @@ def test_compiled_sensitivities_equal_the_interpreted_ones():
     theta = np.zeros(len(transforms))
     results = []
     for jit in (True, False):
-        model = LoopSensitivity(structure_of(params), transforms, phases, 1, SolverSettings(rtol=1e-7, atol=1e-9, jit=jit))
+        settings = SolverSettings(rtol=1e-7, atol=1e-9, jit=jit)
+        model = LoopSensitivity(structure_of(params), transforms, phases, 1, settings)
         force, jacobian = model.evaluate(theta, base, 0.05, 2.0)
         results.append((np.asarray(force).ravel(), np.asarray(jacobian)))
     (force_c, jac_c), (force_i, jac_i) = results

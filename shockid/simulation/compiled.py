@@ -7,12 +7,13 @@ factorises). Both are built from the DAE's SX (or MX) graph exactly as CasADi bu
 library and loaded with ``casadi.external``; the integrator is then built on the symbolic DAE with
 the compiled pair in its function cache (the ``cache`` option), so it calls them directly, and its
 other functions stay interpreted: derivatives of the integrator (forward and adjoint sensitivities,
-used rarely) are built from the symbolic DAE. Measured
-(``scripts/bench_simulate.py``): 1.5 times faster per step than integrating a compiled DAE
-function, whose Jacobian CasADi assembles by colouring from forward derivatives through an MX
-wrapper. The library is kept in the cache directory under a key that hashes the serialized
-functions, the CasADi version, the compiler (its path, size and date) and the flags, so a second
-process loads it in milliseconds and any change of model, CasADi or compiler builds a new entry.
+used rarely) are built from the symbolic DAE. Measured for issue 13 (the twin-tube sine, in one
+run): 1.5 times less CPU per step than integrating a compiled DAE function (the earlier layout,
+whose Jacobian CasADi assembled by colouring from its forward derivative through an MX wrapper).
+
+The library is kept in the cache directory under a key that hashes the serialized functions, the
+CasADi version, the compiler (its path, size and date) and the flags, so a second process loads it
+in milliseconds and any change of model, CasADi or compiler builds a new entry.
 
 An entry is ``<name>-<key>.so`` with ``<name>-<key>.json`` beside it (what was built and the
 sha256 of the library). Builders take a lock per entry and write to temporary files that are

@@ -63,7 +63,8 @@ class SymbolicRig:
         rates, outputs = self.model.equations(state, self.v, p, temperature_rate)
         return ca.vertcat(*[r / s for r, s in zip(rates, self.model.state_scales)]), outputs["force"] * self.v
 
-    def sine_states(self, cycles: int, points_per_cycle: int, settings: SolverSettings) -> tuple[ca.Function, ca.Function]:
+    def sine_states(self, cycles: int, points_per_cycle: int,
+                    settings: SolverSettings) -> tuple[ca.Function, ca.Function]:
         """The CVODES/IDAS integrator of ``[z; work / WORK_SCALE]`` over ``cycles`` periods in normalised time,
         sampled ``points_per_cycle`` times per cycle, and the function of its constants: its parameter vector is
         ``[p; amplitude; frequency; constants([p; amplitude; frequency])]``. Its ``stats()`` after a call are the
