@@ -5,7 +5,11 @@ plus a start-up cycle, 5 N load-cell noise, 2 um displacement noise, 1 % sample-
 written as CSV (``Time [s],Position [mm],Force [N]``, 10 significant digits) with 10k, 100k and 1M
 samples into a temporary folder. Every case runs in a fresh process that first imports everything
 and reads a small file (lazy imports are not timed); its peak memory is the rise of the peak
-resident set size (reset through ``/proc/self/clear_refs``, Linux) over the resident size before:
+resident set size (reset through ``/proc/self/clear_refs``, Linux) over the resident size before.
+Both wall and CPU (process) time are reported, each as a ratio to pandas; ``pandas``, ``parse`` and
+``read`` run ``--repeat`` times (default 3) and the best is kept, since the noise of a shared machine
+only ever adds. The read goals (``GOALS``: 3 x ``pandas.read_csv``, peak memory 3 x the file) are
+checked at every size:
 
 - ``pandas``: ``pandas.read_csv`` of the file (the baseline);
 - ``parse``: shockid's fast text layer alone (:func:`shockid.rigdata.text.fast_table`);
@@ -164,7 +168,16 @@ def in_process(case: str, path: Path, reduce: bool = True) -> dict:
 
 
 # --- the run ---------------------------------------------------------------------------------
-def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True) -> dict:
+def best_of(repeat: int, case: str, path: Path) -> dict:
+    """The run of ``case`` with the least time out of ``repeat`` (a shared machine's noise only adds),
+    with the least CPU time and peak memory of those runs."""
+    runs = [in_process(case, path) for _ in range(repeat)]
+    best = dict(min(runs, key=lambda r: r["seconds"]))
+    best.update(cpu_seconds=min(r["cpu_seconds"] for r in runs), memory_MB=min(r["memory_MB"] for r in runs))
+    return best
+
+
+def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True, repeat: int = 3) -> dict:
     rows = []
     for samples in SIZES:
         path = files[f"{samples}"]
@@ -172,13 +185,13 @@ def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True) -> dict
         for case in ("pandas", "parse", "read", "careful", "fit"):
             if case == "careful" and samples == SIZES[-1] and not careful_1m or case == "fit" and not fits:
                 continue
-            row[case] = in_process(case, path)
+            row[case] = in_process(case, path) if case in ("fit", "careful") else best_of(repeat, case, path)
         rows.append(row)
     if not fits:
-        return {"rows": rows}
+        return {"rows": rows, "repeat": repeat}
     accuracy = {"20k samples": in_process("fit", files["20k"], reduce=False),
                 "20k reduced": in_process("fit", files["20k"])}
-    return {"rows": rows, "accuracy": accuracy}
+    return {"rows": rows, "accuracy": accuracy, "repeat": repeat}
 
 
 def compare(a: dict, b: dict) -> tuple[float, float]:
@@ -202,7 +215,8 @@ def report(results: dict) -> None:
             print(f"{row['samples']:>9} {row['file_MB']:>8.1f} {case:>8} {r['seconds']:>8.3f} "
                   f"{r['seconds'] / base:>9.2f} {r['cpu_seconds']:>8.3f} {r['cpu_seconds'] / base_cpu:>9.2f} "
                   f"{r['memory_MB']:>8.1f} {r['memory_MB'] / row['file_MB']:>7.2f}  {note}")
-    print(f"\nread goals: within {GOALS['read_ratio']:g} x pandas.read_csv, peak memory within "
+    print(f"\n(2 cores shared with other work: best of {results['repeat']} runs for pandas, parse and read)")
+    print(f"read goals: within {GOALS['read_ratio']:g} x pandas.read_csv, peak memory within "
           f"{GOALS['memory_per_file_size']:g} x the file")
     for row in results["rows"]:
         r, base = row["read"], row["pandas"]
@@ -235,6 +249,8 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, help="write the files here and keep them (default: a temporary folder)")
     parser.add_argument("--reuse", action="store_true", help="with --keep: read the files already there, if all are")
     parser.add_argument("--no-fit", action="store_true", help="time the reading only (no fits, no accuracy check)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of pandas, parse and read per size (the best "
+                        "is reported; default 3)")
     parser.add_argument("--case", nargs=2, metavar=("CASE", "FILE"), help=argparse.SUPPRESS)
     parser.add_argument("--no-reduce", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -249,7 +265,7 @@ def main() -> None:
             t0 = time.perf_counter()
             files = write_files(folder)
             print(f"wrote {len(files)} files in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-        results = measure(files, args.careful_1m, fits=not args.no_fit)
+        results = measure(files, args.careful_1m, fits=not args.no_fit, repeat=args.repeat)
     if args.json:
         print(json.dumps(results, indent=2))
     else:
