@@ -46,12 +46,6 @@ def uniform_grid(time: np.ndarray) -> np.ndarray:
     return np.linspace(time[0], time[-1], time.size)
 
 
-def uniform(time: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``values`` linearly interpolated to a uniform grid of as many samples over the same span."""
-    grid = uniform_grid(time)
-    return grid, np.interp(grid, time, values)
-
-
 def linspace_at(start: float, stop: float, num: int, indices: np.ndarray) -> np.ndarray:
     """``numpy.linspace(start, stop, num)[indices]`` (the same floats) without the other points."""
     step = (stop - start) / (num - 1)
@@ -125,11 +119,6 @@ def linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) ->
     amplitude = float(np.hypot(a, b))
     residual = float(np.sqrt(rss / x.size) / amplitude) if amplitude > 0 else float("inf")
     return SineFit(frequency, amplitude, float(np.arctan2(b, a)), float(offset), t0, residual)
-
-
-def fit_sine(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> SineFit:
-    """Least-squares sine through ``(time, x)``, frequency refined within +-0.5/duration of ``guess``."""
-    return linear_sine(time, x, refine_frequency(time, x, guess, t0), t0)
 
 
 def window_samples(sample_interval: float, frequency: float, share: float = WINDOW_PER_PERIOD) -> int:
