@@ -61,6 +61,7 @@ LIFT_SCALE = 1e-3  # m: scale of the lift constraints
 STEPS_PER_CYCLE = 512  # the longest collocation step is 1/512 cycle
 COST_SCALE = 1e4  # the cost (a weighted sum of squared NRMSEs, 1e-6 to 1e-2) times this is IPOPT's objective
 DEGREE = 3  # Radau IIA collocation points per step (order 5)
+NEG_CURV_TEST_TOL = 1e-11  # IPOPT's inertia-free curvature test (Chiang and Zavala 2014), see PeriodicSolver
 
 
 class PeriodicTranscription:
@@ -86,6 +87,8 @@ class PeriodicTranscription:
         blocks = [ca.MX.sym(f"y{i}", ny, degree * mesh[0].size) for i, mesh in enumerate(self.meshes)]
         self.w = ca.vertcat(self.theta, *[ca.vertcat(a, ca.vec(b)) for a, b in zip(firsts, blocks)])
         equalities, residuals, inequalities, self.inequality_names = [], [], [], []
+        jacobian_blocks = []  # d g / d w, row block by row block, in the order of ``equalities``
+        columns = _variable_columns(problem.theta_size, ny, [mesh[0].size for mesh in self.meshes], degree)
         weights = problem.residual_weights()
         offsets = self._offsets()
         for i, (loop, (grid, inverse)) in enumerate(zip(problem.loops, self.grids)):
@@ -97,10 +100,12 @@ class PeriodicTranscription:
             count = starts.size
             equalities.append(ca.vec(self.collocation.map("collocation", "serial", count, [2, 3, 4], [])(
                 step_starts, block, p, loop.amplitude, loop.frequency, ca.DM(starts).T, ca.DM(lengths).T)))
+            jacobian_blocks.append(self._collocation_jacobian(i, step_starts, block, loop, columns[i]))
             closing = [r for r in range(ny) if r != self.mass_row - 1]
             equalities.append((ends[:, -1] - first)[closing])
             z_first = ca.vertcat(0, first)
             equalities.append(self.mass_scale * (rig.oil_mass(z_first, p) - rig.oil_mass(rig.initial(p), p)))
+            jacobian_blocks.append(ca.jacobian(ca.vertcat(equalities[-2], equalities[-1]), self.w))
             phase = np.asarray(grid)
             nodes = step_starts[:, list(sample_steps)]
             states = ca.vertcat(ca.DM(loop.amplitude * np.sin(2 * np.pi * phase) / self.model.state_scales[0]).T,
@@ -126,7 +131,32 @@ class PeriodicTranscription:
             residuals.append((problem.theta_parameter(k).value(self.theta[k]) - value) / sd)
         self.r = ca.vertcat(*residuals)
         self.g = ca.vertcat(*equalities)
+        self.jac_g = ca.vertcat(*jacobian_blocks)
         self.h = ca.vertcat(*inequalities) if inequalities else ca.MX(0, 1)
+
+    def _collocation_jacobian(self, test: int, step_starts, block, loop, columns) -> ca.MX:
+        """``d(collocation equations of test)/dw`` assembled from one small SX Jacobian per step
+        (mapped), instead of CasADi's colouring of the whole mapped graph, which cost ~1 s per
+        evaluation on 4 tests and 45 s of C compilation."""
+        ny, degree, nt = self.nz - 1, self.degree, self.problem.theta_size
+        starts, lengths, _ = self.meshes[test]
+        theta = ca.SX.sym("theta", nt)
+        y0, Y, t0, h = ca.SX.sym("y0", ny), ca.SX.sym("Y", ny, degree), ca.SX.sym("t0"), ca.SX.sym("h")
+        parameters = ca.Function("parameters", [self.theta], [self.parameters(test)]).expand()
+        equations = ca.vec(self.collocation(y0, Y, parameters(theta), loop.amplitude, loop.frequency, t0, h))
+        local = ca.jacobian(equations, ca.vertcat(y0, ca.vec(Y), theta))
+        rows, cols = (np.asarray(v) for v in local.sparsity().get_triplet())
+        step = ca.Function("collocation_jacobian", [y0, Y, theta, t0, h], [ca.vertcat(*local.nonzeros())])
+        count = starts.size
+        values = ca.vec(step.map("collocation_jacobian", "serial", count, [2], [])(
+            step_starts, block, self.theta, ca.DM(starts).T, ca.DM(lengths).T))
+        k = np.repeat(np.arange(count), rows.size)
+        global_rows = k * equations.shape[0] + np.tile(rows, count)
+        global_cols = columns(k, np.tile(cols, count))
+        order = np.lexsort((global_rows, global_cols))
+        sparsity = ca.Sparsity.triplet(count * equations.shape[0], self.w.shape[0],
+                                       global_rows[order].tolist(), global_cols[order].tolist())
+        return ca.MX(sparsity, values[order.tolist()])
 
     def _mass_row(self, rig) -> int:
         """The state (not the stroke) whose scaled value moves the oil mass most, at the start's rest state."""
@@ -183,6 +213,24 @@ class PeriodicTranscription:
                                              np.concatenate([flat[i], [loop.amplitude, loop.frequency]])))
             parts.append(states.ravel(order="F"))
         return np.concatenate(parts)
+
+
+def _variable_columns(theta_size: int, ny: int, counts: list[int], degree: int) -> list:
+    """Per test, ``columns(step, local)``: the column of ``w`` of a step's local variable
+    ``[y0; vec(Y); theta]`` (``y0`` is the test's ``z`` at ``phi_0`` on the first step, the end of the
+    previous step after it)."""
+    offsets = theta_size + np.concatenate([[0], np.cumsum([ny + ny * degree * n for n in counts])])
+
+    def make(first):
+        block = first + ny
+
+        def columns(step, local):
+            previous_end = block + ((step - 1) * degree + degree - 1) * ny + local
+            y0 = np.where(step == 0, first + local, previous_end)
+            Y = block + step * degree * ny + (local - ny)
+            return np.where(local < ny, y0, np.where(local < ny + ny * degree, Y, local - ny - ny * degree))
+        return columns
+    return [make(first) for first in offsets[:-1]]
 
 
 def _mesh(phase: np.ndarray, steps_per_cycle: int):
@@ -276,7 +324,10 @@ class PeriodicSolver:
         jac_r = ca.jacobian(t.r, t.w)
         p, lam_f, lam_g = ca.MX.sym("p", 0), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", constraints.shape[0])
         gauss_newton = ca.Function("gauss_newton", [t.w, p, lam_f, lam_g], [ca.triu(lam_f * cost_scale * ca.mtimes(jac_r.T, jac_r))])
-        options = {"print_time": False, "expand": expand, "calc_lam_p": False,
+        jac_constraints = ca.vertcat(t.jac_g, ca.jacobian(t.h, t.w))
+        jacobian = ca.Function("nlp_jac_g", [t.w, p], [constraints, jac_constraints], ["x", "p"], ["g", "jac_g_x"])
+        options = {"print_time": False, "expand": expand, "calc_lam_p": False, "cache": {"nlp_jac_g": jacobian},
+                   "ipopt.neg_curv_test_tol": NEG_CURV_TEST_TOL,
                    "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol, "ipopt.max_iter": max_iterations,
                    "ipopt.linear_solver": "mumps", "ipopt.constr_viol_tol": 1e-9,
                    "ipopt.acceptable_tol": 1e-7, "ipopt.acceptable_constr_viol_tol": 1e-8}
@@ -284,7 +335,7 @@ class PeriodicSolver:
             options["hess_lag"] = gauss_newton
         self.solver = ca.nlpsol("periodic_fit", "ipopt", {"x": t.w, "f": cost, "g": constraints}, options)
         self.residual_and_jacobians = ca.Function(
-            "periodic_jacobians", [t.w], [t.r, jac_r, t.g, ca.jacobian(t.g, t.w), t.h])
+            "periodic_jacobians", [t.w], [t.r, jac_r, t.g, t.jac_g, t.h])
 
     def solve(self, theta0, lower, upper):
         """``(theta, converged, iterations, message, w, evaluations)`` from ``theta0``."""
