@@ -5,9 +5,10 @@ trust-region least squares (exact forward sensitivities, the default), shockid's
 Gauss-Newton Hessian, and the baseline a user might write: scipy ``least_squares`` with a
 finite-difference Jacobian over ``solve_ivp`` (BDF) with a numpy right-hand side of the same
 equations. Prints wall time, process CPU time (``time.process_time``, all threads: steadier than
-wall time on a shared machine), iterations and the ratios. The trf fit runs twice: with the default
-settings (the compiled right-hand side and Jacobian) and interpreted (``jit=False``), as the
-in-run baseline of the compiled path; ``--accuracy`` adds a trf fit at rtol 1e-10 and prints how far
+wall time on a shared machine), iterations and the ratios. The trf fit runs three times: with the
+default settings (the compiled right-hand side and Jacobian, the tests on threads), interpreted
+(``jit=False``), the in-run baseline of the compiled path, and on one thread (``SHOCKID_THREADS=1``),
+the baseline of the threads per test; ``--accuracy`` adds a trf fit at rtol 1e-10 and prints how far
 the default fit's estimates are from it. Usage::
 
     python scripts/bench_fit.py [--json] [--skip-baseline] [--skip-ipopt] [--accuracy]
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import math
 import time
 
@@ -29,6 +31,7 @@ from shockid.fitting.loops import prepare_sine_loop
 from shockid.fitting.problem import FitProblem, fit
 from shockid.core.params import flatten, with_values
 from shockid.simulation.rig import DamperRig
+from shockid.simulation.parallel import THREADS_ENV, thread_count
 from shockid.simulation.settings import SolverSettings
 
 FREE = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area", "rebound_valve.stack",
@@ -81,6 +84,20 @@ def shockid_case(loops, start, method: str, settings: SolverSettings | None = No
             "gas.charge_pressure": result.estimates["gas.charge_pressure"].value,
             "estimates": {name: (result.estimates[name].value, result.estimates[name].stderr)
                           for name in FREE if name in result.estimates}}
+
+
+def one_thread(run):
+    """``run()`` with the tests integrated one after another (``SHOCKID_THREADS=1``), the baseline
+    of the threads per test."""
+    saved = os.environ.get(THREADS_ENV)
+    os.environ[THREADS_ENV] = "1"
+    try:
+        return run()
+    finally:
+        if saved is None:
+            os.environ.pop(THREADS_ENV)
+        else:
+            os.environ[THREADS_ENV] = saved
 
 
 def baseline_case(loops, start) -> dict:
@@ -144,7 +161,8 @@ def main() -> None:
     loops = synthetic_loops(t)
     start = start_point(t)
     cases = [shockid_case(loops, start, "trf"),
-             shockid_case(loops, start, "trf", SolverSettings(**FIT_TOLERANCES, jit=False), " interpreted")]
+             shockid_case(loops, start, "trf", SolverSettings(**FIT_TOLERANCES, jit=False), " interpreted"),
+             one_thread(lambda: shockid_case(loops, start, "trf", label=" one thread"))]
     if not args.skip_ipopt:
         cases.append(shockid_case(loops, start, "ipopt"))
     if not args.skip_baseline:
@@ -173,6 +191,8 @@ def main() -> None:
               f"x{case['time_ratio_to_trf']:.1f} "
               f"(cpu x{case['cpu_ratio_to_trf']:.1f})  gas {case['gas.charge_pressure'] / 1e3:.1f} kPa  "
               f"{'converged' if case['converged'] else 'NOT converged'}")
+    print(f"threads per test: {thread_count()} (SHOCKID_THREADS); the one-thread trf takes "
+          f"{cases[2]['wall_time_s'] / cases[0]['wall_time_s']:.2f} x the wall time of the threaded one")
     print(f"trf build (integrators, compilation on a cache miss) {cases[0]['build_s']:.2f} s; "
           f"goal: at most {GOAL_SECONDS:g} s wall: {'met' if summary['goal_met_seconds'] else 'not met'}")
     if args.accuracy:
