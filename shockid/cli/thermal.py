@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-CELSIUS = 273.15
-
 
 def register(sub) -> None:
     p = sub.add_parser("thermal", help="fit the lumped thermal model (heat capacity, conductance, ambient) "
@@ -80,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
 
 def describe(fit) -> str:
     """One line: the estimates with standard errors, the time constant and the residuals."""
+    from shockid.physics.viscosity import CELSIUS_ZERO as CELSIUS
+
     ambient = (f"T_amb = {fit.ambient - CELSIUS:.2f} C (given)" if fit.ambient_given else
                f"T_amb = {fit.ambient - CELSIUS:.3f} +- {fit.stderr[2]:.2g} C")
     return (f"C = {fit.heat_capacity:.5g} +- {fit.stderr[0]:.2g} J/K, G = {fit.conductance:.5g} +- {fit.stderr[1]:.2g} W/K, "

@@ -16,9 +16,9 @@ import numpy as np
 from shockid.core.errors import InputError
 from shockid.core.params import validate_ranges
 from shockid.dampers.components import ThermalMass
+from shockid.physics.viscosity import CELSIUS_ZERO as CELSIUS
 from shockid.physics.thermal import HeatRun, LumpFit, UndeterminedLump, fit_lump, lump_temperature
 
-CELSIUS = 273.15
 LOOSE_AMBIENT = 0.5  # K: an estimated ambient less certain than this gets a note
 
 
