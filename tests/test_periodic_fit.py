@@ -128,3 +128,36 @@ def test_no_cavitation_is_an_nlp_option_on_the_command_line(capsys):
 
     assert main(["fit", "nothing.csv", "--no-cavitation"]) == 2
     assert "--method nlp" in capsys.readouterr().err
+
+
+def test_the_assembled_constraint_jacobian_equals_casadis_automatic_one():
+    """The collocation Jacobian assembled step by step (mapped SX Jacobians placed by index) against
+    CasADi's AD Jacobian of the whole constraint vector, away from the start (theta != 0), with a
+    per-test condition so that the tests' parameter vectors differ."""
+    import casadi as ca
+    from shockid.fitting.periodic import PeriodicTranscription
+
+    truth = _truth()
+    loops = _cvodes_loops(truth, points=32)
+    problem = FitProblem(loops, initial=truth, free=FREE,
+                         conditions=[{"thermal.temperature": t} for t in (293.15, 323.15)])
+    transcription = PeriodicTranscription(problem, steps_per_cycle=64)
+    w = transcription.initial_guess(np.array([0.1, -0.2]))
+    w = w + 1e-3 * np.random.default_rng(1).standard_normal(w.size)
+    assembled = ca.Function("a", [transcription.w], [transcription.jac_g])(w).sparse()
+    automatic = ca.Function("b", [transcription.w], [ca.jacobian(transcription.g, transcription.w)])(w).sparse()
+    assert assembled.shape == automatic.shape
+    assert abs(assembled - automatic).max() <= 1e-12 * abs(automatic).max()
+
+
+@pytest.mark.slow
+def test_compiled_nlp_functions_reach_the_interpreted_solution():
+    truth = _truth()
+    problem = FitProblem(_cvodes_loops(truth, points=32)[:1], initial=_start(truth), free=FREE)
+    lower, upper = problem.theta_bounds()
+    start = [np.zeros(problem.theta_size)]
+    interpreted, _ = solve_periodic(problem, start, lower, upper, steps_per_cycle=64)
+    compiled, _ = solve_periodic(problem, start, lower, upper, steps_per_cycle=64, jit=True)
+    assert compiled.converged and interpreted.converged
+    for name, estimate in interpreted.estimates.items():
+        assert compiled.estimates[name].value == pytest.approx(estimate.value, rel=1e-8), name

@@ -51,6 +51,7 @@ import numpy as np
 
 from shockid.core.errors import InputError
 from shockid.fitting.free import apply_free
+from shockid.simulation.compiled import compiled_functions
 from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
 
@@ -61,7 +62,9 @@ LIFT_SCALE = 1e-3  # m: scale of the lift constraints
 STEPS_PER_CYCLE = 512  # the longest collocation step is 1/512 cycle
 COST_SCALE = 1e4  # the cost (a weighted sum of squared NRMSEs, 1e-6 to 1e-2) times this is IPOPT's objective
 DEGREE = 3  # Radau IIA collocation points per step (order 5)
-NEG_CURV_TEST_TOL = 1e-11  # IPOPT's inertia-free curvature test (Chiang and Zavala 2014), see PeriodicSolver
+# IPOPT's linear algebra, measured on 4 tests (see PeriodicSolver): the inertia-free curvature test
+# (Chiang and Zavala 2014) instead of MUMPS's inertia, no MUMPS scaling, a larger pivot tolerance
+IPOPT_LINEAR_ALGEBRA = {"ipopt.neg_curv_test_tol": 1e-11, "ipopt.mumps_scaling": 0, "ipopt.mumps_pivtol": 1e-4}
 
 
 class PeriodicTranscription:
@@ -315,7 +318,8 @@ class PeriodicSolver:
     """IPOPT on a :class:`PeriodicTranscription` (Gauss-Newton Hessian, MUMPS)."""
 
     def __init__(self, transcription: PeriodicTranscription, max_iterations: int = 100, tol: float = 1e-10,
-                 hessian: str = "gauss-newton", cost_scale: float = COST_SCALE, expand: bool = False):
+                 hessian: str = "gauss-newton", cost_scale: float = COST_SCALE, expand: bool = False,
+                 jit: bool = False):
         t = transcription
         self.transcription = t
         constraints = ca.vertcat(t.g, t.h)
@@ -323,16 +327,21 @@ class PeriodicSolver:
         cost = 0.5 * cost_scale * ca.dot(t.r, t.r)
         jac_r = ca.jacobian(t.r, t.w)
         p, lam_f, lam_g = ca.MX.sym("p", 0), ca.MX.sym("lam_f"), ca.MX.sym("lam_g", constraints.shape[0])
-        gauss_newton = ca.Function("gauss_newton", [t.w, p, lam_f, lam_g], [ca.triu(lam_f * cost_scale * ca.mtimes(jac_r.T, jac_r))])
-        jac_constraints = ca.vertcat(t.jac_g, ca.jacobian(t.h, t.w))
-        jacobian = ca.Function("nlp_jac_g", [t.w, p], [constraints, jac_constraints], ["x", "p"], ["g", "jac_g_x"])
-        options = {"print_time": False, "expand": expand, "calc_lam_p": False, "cache": {"nlp_jac_g": jacobian},
-                   "ipopt.neg_curv_test_tol": NEG_CURV_TEST_TOL,
+        functions = _nlp_functions(t.w, p, cost, constraints, ca.vertcat(t.jac_g, ca.jacobian(t.h, t.w)))
+        if hessian == "gauss-newton":
+            functions.append(ca.Function("nlp_hess_l", [t.w, p, lam_f, lam_g],
+                                         [ca.triu(lam_f * cost_scale * ca.mtimes(jac_r.T, jac_r))],
+                                         ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]))
+        if jit:
+            functions = compiled_functions("periodic_nlp", functions) or functions
+        cache = {f.name(): f for f in functions}
+        options = {"print_time": False, "expand": expand, "calc_lam_p": False,
                    "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol, "ipopt.max_iter": max_iterations,
                    "ipopt.linear_solver": "mumps", "ipopt.constr_viol_tol": 1e-9,
-                   "ipopt.acceptable_tol": 1e-7, "ipopt.acceptable_constr_viol_tol": 1e-8}
+                   "ipopt.acceptable_tol": 1e-7, "ipopt.acceptable_constr_viol_tol": 1e-8, **IPOPT_LINEAR_ALGEBRA}
         if hessian == "gauss-newton":
-            options["hess_lag"] = gauss_newton
+            options["hess_lag"] = cache.pop("nlp_hess_l")
+        options["cache"] = cache
         self.solver = ca.nlpsol("periodic_fit", "ipopt", {"x": t.w, "f": cost, "g": constraints}, options)
         self.residual_and_jacobians = ca.Function(
             "periodic_jacobians", [t.w], [t.r, jac_r, t.g, t.jac_g, t.h])
@@ -368,6 +377,16 @@ class PeriodicSolver:
         return np.ravel(r), np.asarray(J), np.ravel(g), np.ravel(h)
 
 
+def _nlp_functions(w, p, cost, constraints, jac_constraints) -> list[ca.Function]:
+    """IPOPT's functions with the names and signatures CasADi's interface builds (for its ``cache``
+    option, so that they can be compiled): cost, constraints, cost gradient and the constraint
+    Jacobian (the hand-assembled one)."""
+    oracle = ca.Function("nlp", [w, p], [cost, constraints], ["x", "p"], ["f", "g"])
+    return [oracle.factory("nlp_f", ["x", "p"], ["f"]), oracle.factory("nlp_g", ["x", "p"], ["g"]),
+            oracle.factory("nlp_grad_f", ["x", "p"], ["f", "grad:f:x"]),
+            ca.Function("nlp_jac_g", [w, p], [constraints, jac_constraints], ["x", "p"], ["g", "jac_g_x"])]
+
+
 def _dense_or_sparse(value):
     """A CasADi DM as a numpy array (dense vectors) or a scipy sparse matrix (matrices)."""
     if value.size2() == 1:
@@ -376,24 +395,26 @@ def _dense_or_sparse(value):
 
 
 def fit_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_cavitation: bool = False,
-                 max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE):
+                 max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE, jit: bool = False):
     """Fit ``problem`` by the periodic NLP from each start; the :class:`FitResult` of the best."""
     return solve_periodic(problem, starts, lower, upper, max_iterations, no_cavitation, max_lift,
-                          steps_per_cycle)[0]
+                          steps_per_cycle, jit)[0]
 
 
 def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_cavitation: bool = False,
-                   max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE):
+                   max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE, jit: bool = False):
     """``(FitResult, diagnostics)``: the fit of :func:`fit_periodic` and, at its solution, the largest
     continuity/periodicity residual (scaled states), the count of active inequality constraints and
-    the time spent building the NLP [s]."""
+    the time spent building the NLP [s]. ``jit`` compiles the NLP's functions to C and caches them
+    (:mod:`shockid.simulation.compiled`): the loops' data are constants of those functions, so a new
+    data set compiles once (~30 s on 4 tests), which pays only over repeated fits of the same data."""
     from shockid.fitting.result import FitResult
 
     if max_lift is not None and not max_lift > 0:
         raise InputError(f"max_lift = {max_lift!r} m must be positive")
     t0 = time.perf_counter()
     transcription = PeriodicTranscription(problem, no_cavitation, max_lift, steps_per_cycle)
-    solver = PeriodicSolver(transcription, max_iterations)
+    solver = PeriodicSolver(transcription, max_iterations, jit=jit)
     build = time.perf_counter() - t0
     best, evaluations = None, 0
     for start in starts:
