@@ -9,8 +9,36 @@ Cases (each a function returning table rows, so that ``bench_fit.py`` can import
 - :func:`random_start_rows`: the share of seeded random starts (each parameter x1/3 to x3) that
   reach the best cost (``--starts N``).
 
-Each row: method, wall time, iterations, model evaluations, cost, converged, and the largest
-difference of the estimates from trf's in units of trf's standard errors. Usage::
+Each row: method, CPU time of this process (the C compiler's is not counted) and wall time,
+iterations, model evaluations, cost, converged, the largest difference of the estimates from trf's
+in units of trf's standard errors; for the NLP the build time and IPOPT's CPU split into the NLP's
+functions and IPOPT itself (MUMPS). ``nlp jit (compile)`` is the first fit with the NLP's functions
+compiled (a cache miss compiles: build_s is wall time), ``nlp jit`` a second one (cache hit).
+
+Measured (issue 11, shared 2-core machine, OMP_NUM_THREADS=1; trf runs the tests' sensitivities on
+2 threads, hence its CPU above wall):
+
+==========================  =====================  ==============================================
+case                        before (IPOPT inertia)  after
+==========================  =====================  ==============================================
+4 tests x 5, nlp            42 it, 470 s CPU         17 it, 8.0 s CPU / 7.7 s wall (functions 3.5,
+                            (functions 41 s)         IPOPT 3.1, build 0.6)
+4 tests x 5, nlp jit        --                       17 it, 5.6 s CPU / 5.3 s wall (functions 0.6,
+                                                     IPOPT 2.4, build 1.7; first compile ~30 s)
+4 tests x 5, trf            9 it, 5.5 s CPU / 2.6 s wall
+13 reference tests, nlp     --                       11 it, 53 s CPU / 52 s wall (functions 16,
+                                                     IPOPT 27, build 6.4); jit: 48 s (functions
+                                                     3.2, IPOPT 31, first compile 87 s wall)
+13 reference tests, trf     14 it, 25 s CPU / 12 s wall
+==========================  =====================  ==============================================
+
+Same optimum: 4 tests within 0.01 trf standard errors (stderr within 0.05 %); the 13 reference
+tests within 0.86 (the collocation's discretisation bias at 512 steps per cycle; stderr 0.3 %).
+20 random starts (x1/3 to x3): trf and nlp both reach their best optimum (estimates within 0.1
+standard errors) from 20 of 20 starts (1e-6 of the best cost: 7 and 1 of 20, the CVODES scatter);
+trf 100 s wall / 163 s CPU, nlp (interpreted, one NLP built per start) 357 s wall / 341 s CPU.
+The goal of issue 11 is not reached: the NLP is 2 times slower than trf on 4 tests (wall) and 4
+times on 13, where IPOPT's own time (2.4 s per iteration on 60k variables) dominates. Usage::
 
     python scripts/bench_nlp.py [--json] [--reference] [--starts 20] [--steps-per-cycle 512]
 """
@@ -27,18 +55,22 @@ import numpy as np
 from shockid.dampers.registry import default_parameters, model_class, topology_of
 from shockid.fitting.free import FORCE_OFFSET
 from shockid.fitting.loops import loops_from_measurements
+from shockid.fitting.periodic import solve_periodic
 from shockid.fitting.problem import FitProblem, fit
 
 from bench_fit import FREE, start_point, synthetic_loops, truth  # the same benchmark problem (scripts/)
 
 REFERENCE = Path(__file__).resolve().parent.parent / "measurements" / "reference_damper"
-COST_MATCH = 1e-6  # relative: a start "reaches the best cost" within this of it
+COST_MATCH = 1e-6  # relative cost (reported only: below the CVODES recomputation's scatter, ~7e-7)
+SAME_OPTIMUM = 0.1  # a start reaches the best optimum when every estimate is within this many standard errors
 
 
-def _row(case: str, result, reference=None) -> dict:
-    row = {"case": case, "method": result.method, "wall_time_s": result.wall_time_s,
+def _row(case: str, result, cpu: float, reference=None, diagnostics=None) -> dict:
+    row = {"case": case, "method": result.method, "cpu_time_s": cpu, "wall_time_s": result.wall_time_s,
            "iterations": result.iterations, "evaluations": result.evaluations, "converged": result.converged,
            "cost": float(sum(t.weight * x.nrmse ** 2 for t, x in zip(result.problem.loops, result.tests)))}
+    if diagnostics is not None:
+        row.update({k: diagnostics[k] for k in ("build_s", "function_cpu_s", "ipopt_cpu_s")})
     if reference is not None:
         row["max_shift_in_stderr"] = max(abs(e.value - reference.estimates[k].value) / reference.estimates[k].stderr
                                          for k, e in result.estimates.items())
@@ -47,11 +79,26 @@ def _row(case: str, result, reference=None) -> dict:
     return row
 
 
-def compare(case: str, problem: FitProblem, max_iterations: int = 100) -> list[dict]:
-    """trf and nlp on one problem, each from the problem's start."""
-    trf = fit(problem, method="trf", max_iterations=max_iterations)
-    nlp = fit(problem, method="nlp", max_iterations=max_iterations)
-    return [_row(case, trf), _row(case, nlp, trf)]
+def _timed(call):
+    t0 = time.process_time()
+    value = call()
+    return value, time.process_time() - t0
+
+
+def compare(case: str, problem: FitProblem, max_iterations: int = 100, jit: bool = True) -> list[dict]:
+    """trf and nlp on one problem, each from the problem's start; with ``jit`` also the nlp with its
+    functions compiled (``nlp jit (compile)``: the first call, which compiles on a cache miss; ``nlp
+    jit``: a second call, loading the library). CPU is this process's time (the C compiler's is not)."""
+    lower, upper = problem.theta_bounds()
+    start = [np.zeros(problem.theta_size)]
+    trf, cpu = _timed(lambda: fit(problem, method="trf", max_iterations=max_iterations))
+    rows = [_row(case, trf, cpu)]
+    variants = [("nlp", False)] + ([("nlp jit (compile)", True), ("nlp jit", True)] if jit else [])
+    for label, compiled in variants:
+        (nlp, diagnostics), cpu = _timed(lambda: solve_periodic(problem, start, lower, upper, max_iterations,
+                                                                jit=compiled))
+        rows.append({**_row(case, nlp, cpu, trf, diagnostics), "method": label})
+    return rows
 
 
 def benchmark_rows() -> list[dict]:
@@ -74,26 +121,30 @@ def reference_rows() -> list[dict]:
 
 
 def random_start_rows(count: int = 20, seed: int = 0) -> list[dict]:
-    """Per method: the share of ``count`` seeded starts (each parameter x1/3 to x3) reaching the best cost."""
+    """Per method: the share of ``count`` seeded starts (each parameter x1/3 to x3) reaching the
+    method's best optimum: every estimate within ``SAME_OPTIMUM`` standard errors of the best-cost
+    fit's (the NLP's discretised optimum differs slightly from single shooting's, so each method is
+    judged against its own best). The share within 1e-6 of the best cost is reported too: the test
+    errors are recomputed by CVODES, whose scatter between fits at the same optimum is ~7e-7."""
     t = truth()
     problem = FitProblem(synthetic_loops(t), initial=start_point(t), free=FREE)
     rng = np.random.default_rng(seed)
     lower, upper = problem.theta_bounds()
-    starts = [np.clip(rng.uniform(-np.log(3), np.log(3), problem.theta_size), lower, upper) for _ in range(count)]
+    margin = 0.02 * (upper - lower)
+    starts = [np.clip(rng.uniform(-np.log(3), np.log(3), problem.theta_size), lower + margin, upper - margin)
+              for _ in range(count)]
     rows = []
-    costs = {}
     for method in ("trf", "nlp"):
-        t0 = time.perf_counter()
-        costs[method] = []
-        for s in starts:
-            result = fit(problem, method=method, theta0=s)
-            costs[method].append(float(sum(x.nrmse ** 2 for x in result.tests)))
-        costs[method + "_wall"] = time.perf_counter() - t0
-    best = min(min(costs["trf"]), min(costs["nlp"]))
-    for method in ("trf", "nlp"):
-        reached = np.mean([c <= best * (1 + COST_MATCH) + 1e-15 for c in costs[method]])
-        rows.append({"case": f"{count} random starts", "method": method, "share_reaching_best": float(reached),
-                     "wall_time_s": costs[method + "_wall"]})
+        t0, c0 = time.perf_counter(), time.process_time()
+        results = [fit(problem, method=method, theta0=s) for s in starts]
+        costs = [float(sum(x.nrmse ** 2 for x in result.tests)) for result in results]
+        best = results[int(np.argmin(costs))]
+        same = [max(abs(e.value - best.estimates[k].value) / best.estimates[k].stderr
+                    for k, e in result.estimates.items()) <= SAME_OPTIMUM for result in results]
+        rows.append({"case": f"{count} random starts", "method": method, "share_reaching_best": float(np.mean(same)),
+                     "share_within_cost_1e-6": float(np.mean([c <= min(costs) * (1 + COST_MATCH) for c in costs])),
+                     "best_cost": min(costs), "wall_time_s": time.perf_counter() - t0,
+                     "cpu_time_s": time.process_time() - c0})
     return rows
 
 

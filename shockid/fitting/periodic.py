@@ -21,8 +21,9 @@ Constraints, per test:
 
 The residuals are those of :class:`shockid.fitting.problem.FitProblem` (per-test weights, log
 scaled free parameters, the load-cell offset, each test's known conditions, the priors' rows). IPOPT solves it with the exact constraint Jacobian
-(CasADi AD), MUMPS and the Gauss-Newton Hessian ``J_r^T J_r`` of the cost (constraint curvature
-left out; ``hessian="exact"`` for the full one); the cost is multiplied by ``COST_SCALE`` so that
+(assembled from one small SX Jacobian per collocation step, mapped, and placed by index), MUMPS and
+the Gauss-Newton Hessian ``J_r^T J_r`` of the cost (constraint curvature left out;
+``hessian="exact"`` for the full one); the cost is multiplied by ``COST_SCALE`` so that
 IPOPT does not stop on feasibility with a cost of 1e-4. The states start from one CVODES
 simulation at the start parameters (from rest, ``discard_cycles`` dropped), so the NLP starts
 where single shooting does.
@@ -39,6 +40,21 @@ defects of a CVODES loop fall only as about ``h^2.6`` (the smooth valve switches
 periodic collocation loop differs from CVODES's (from rest, start-up dropped) by an NRMSE of
 4e-5 at 256 and 7e-6 at 512 steps per cycle (2 and 5 Hz, 50 mm), a small bias of the estimates
 against single shooting (see ``scripts/bench_nlp.py``).
+
+Measured for issue 11 (4 tests x 5 parameters, 18485 variables, 147776 Jacobian nonzeros, 2561 in
+the Gauss-Newton Hessian, which is empty on the states away from the samples): with MUMPS's inertia
+count IPOPT saw a wrong inertia from the 10th iteration on and raised ``delta_w`` up to 1e14 (the
+``lg(rg)`` column), one factorization per try; with MUMPS's default scaling the solves also failed
+iterative refinement (info ``q``), IPOPT declared the Jacobian degenerate and perturbed ``delta_c``
+at every iteration (``sL``): 42 iterations, 470 s CPU (functions 41 s). The reduced Hessian is
+positive definite by construction (least squares with identifiable parameters), so the inertia
+test is replaced by the inertia-free curvature test (``neg_curv_test_tol``): 17 iterations, 24 s;
+then MUMPS without scaling and ``pivtol`` 1e-4: no ``delta_c`` perturbation, 0.1 s per search
+direction. Rejected: a constant 1e-6 on the states' Hessian diagonal (``delta_w`` still 1e12 to
+1e14, 45 s); MUMPS orderings (AMD, AMF, METIS) were within the machine's noise once the inertia was
+fixed. The functions: CasADi's AD Jacobian of the mapped collocation graph (colouring) took 0.3 s per
+evaluation on 2 tests and 45 s to compile on 4; the assembled one takes 0.04 s interpreted, and
+``jit`` (the NLP's functions compiled and cached) brings the functions from 2.6 to 0.8 s CPU per fit.
 """
 
 from __future__ import annotations
@@ -315,7 +331,8 @@ class PeriodicSolution:
 
 
 class PeriodicSolver:
-    """IPOPT on a :class:`PeriodicTranscription` (Gauss-Newton Hessian, MUMPS)."""
+    """IPOPT on a :class:`PeriodicTranscription` (Gauss-Newton Hessian, MUMPS, the linear-algebra
+    options of ``IPOPT_LINEAR_ALGEBRA``: see the module docstring); ``jit`` compiles its functions."""
 
     def __init__(self, transcription: PeriodicTranscription, max_iterations: int = 100, tol: float = 1e-10,
                  hessian: str = "gauss-newton", cost_scale: float = COST_SCALE, expand: bool = False,
@@ -349,16 +366,21 @@ class PeriodicSolver:
     def solve(self, theta0, lower, upper):
         """``(theta, converged, iterations, message, w, evaluations)`` from ``theta0``."""
         t = self.transcription
+        self.timing = {"functions": 0.0, "total": 0.0}  # process time [s] of the last solve
         w0 = t.initial_guess(theta0)
         n = theta0.size
         lbx, ubx = np.full(w0.size, -np.inf), np.full(w0.size, np.inf)
         lbx[:n], ubx[:n] = lower, upper
         lbg = np.concatenate([np.zeros(self.equalities), np.zeros(self.inequalities)])
         ubg = np.concatenate([np.zeros(self.equalities), np.full(self.inequalities, np.inf)])
+        t0 = time.process_time()
         sol = call_quietly(self.solver, x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        total = time.process_time() - t0
         stats = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         evaluations = int(stats.get("n_call_nlp_g", 0)) + int(stats.get("n_call_nlp_jac_g", 0))
+        self.timing = {"functions": sum(v for k, v in stats.items() if k.startswith("t_proc_nlp_")),
+                       "total": total}
         return (w[:n], bool(stats["success"]), int(stats.get("iter_count", 0)), str(stats["return_status"]),
                 w, evaluations)
 
@@ -405,7 +427,8 @@ def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_
                    max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE, jit: bool = False):
     """``(FitResult, diagnostics)``: the fit of :func:`fit_periodic` and, at its solution, the largest
     continuity/periodicity residual (scaled states), the count of active inequality constraints and
-    the time spent building the NLP [s]. ``jit`` compiles the NLP's functions to C and caches them
+    the time spent building the NLP [s], and IPOPT's process time split into the NLP's functions and
+    IPOPT itself (its linear algebra) [s], summed over the starts. ``jit`` compiles the NLP's functions to C and caches them
     (:mod:`shockid.simulation.compiled`): the loops' data are constants of those functions, so a new
     data set compiles once (~30 s on 4 tests), which pays only over repeated fits of the same data."""
     from shockid.fitting.result import FitResult
@@ -416,13 +439,14 @@ def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_
     transcription = PeriodicTranscription(problem, no_cavitation, max_lift, steps_per_cycle)
     solver = PeriodicSolver(transcription, max_iterations, jit=jit)
     build = time.perf_counter() - t0
-    best, evaluations = None, 0
+    best, evaluations, function_cpu, solver_cpu = None, 0, 0.0, 0.0
     for start in starts:
         try:
             theta, converged, iterations, message, w, calls = solver.solve(np.asarray(start, dtype=float), lower, upper)
         except RuntimeError as err:
             theta, converged, iterations, message, w, calls = start, False, 0, f"solver failed: {err}", None, 0
         evaluations += calls
+        function_cpu, solver_cpu = function_cpu + solver.timing["functions"], solver_cpu + solver.timing["total"]
         if w is None:
             continue
         r, J, g, h = solver.reduced(w)
@@ -440,7 +464,8 @@ def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_
     measured = np.concatenate([loop.force for loop in problem.loops])
     diagnostics = {"continuity_max": float(np.max(np.abs(g))) if g.size else 0.0,
                    "model_force": r[:measured.size] / weights + measured,
-                   "active_constraints": int(np.sum(h < 1e-6)), "build_s": build}
+                   "active_constraints": int(np.sum(h < 1e-6)), "build_s": build,
+                   "function_cpu_s": function_cpu, "ipopt_cpu_s": solver_cpu - function_cpu}
     return result, diagnostics
 
 
