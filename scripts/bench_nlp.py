@@ -38,7 +38,10 @@ tests within 0.86 (the collocation's discretisation bias at 512 steps per cycle;
 standard errors) from 20 of 20 starts (1e-6 of the best cost: 7 and 1 of 20, the CVODES scatter);
 trf 100 s wall / 163 s CPU, nlp (interpreted, one NLP built per start) 357 s wall / 341 s CPU.
 The goal of issue 11 is not reached: the NLP is 2 times slower than trf on 4 tests (wall) and 4
-times on 13, where IPOPT's own time (2.4 s per iteration on 60k variables) dominates. Usage::
+times on 13. On 13 tests (94699 variables) most of IPOPT's own time was MUMPS's analysis (once
+per solve: 25.7 s with the automatic METIS ordering); with AMD (now the default) 8.8 s, and the
+whole nlp fit measured 53 s CPU again (IPOPT 20 s, functions 20 s on a more loaded machine), so the
+13-test figures above are still the ones to beat. Usage::
 
     python scripts/bench_nlp.py [--json] [--reference] [--starts 20] [--steps-per-cycle 512]
 """

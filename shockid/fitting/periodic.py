@@ -51,8 +51,9 @@ positive definite by construction (least squares with identifiable parameters), 
 test is replaced by the inertia-free curvature test (``neg_curv_test_tol``): 17 iterations, 24 s;
 then MUMPS without scaling and ``pivtol`` 1e-4: no ``delta_c`` perturbation, 0.1 s per search
 direction. Rejected: a constant 1e-6 on the states' Hessian diagonal (``delta_w`` still 1e12 to
-1e14, 45 s); MUMPS orderings (AMD, AMF, METIS) were within the machine's noise once the inertia was
-fixed. The functions: CasADi's AD Jacobian of the mapped collocation graph (colouring) took 0.3 s per
+1e14, 45 s). MUMPS orderings (AMD, AMF, METIS) were within the machine's noise per iteration on 4
+tests, but MUMPS's analysis (once per solve) of the 13 reference tests' KKT (94699 variables, 820430
+Jacobian nonzeros) took 25.7 s with METIS (the automatic choice), 13.2 with AMF, 8.8 with AMD. The functions: CasADi's AD Jacobian of the mapped collocation graph (colouring) took 0.3 s per
 evaluation on 2 tests and 45 s to compile on 4; the assembled one takes 0.04 s interpreted, and
 ``jit`` (the NLP's functions compiled and cached) brings the functions from 2.6 to 0.8 s CPU per fit.
 """
@@ -79,8 +80,10 @@ STEPS_PER_CYCLE = 512  # the longest collocation step is 1/512 cycle
 COST_SCALE = 1e4  # the cost (a weighted sum of squared NRMSEs, 1e-6 to 1e-2) times this is IPOPT's objective
 DEGREE = 3  # Radau IIA collocation points per step (order 5)
 # IPOPT's linear algebra, measured on 4 tests (see PeriodicSolver): the inertia-free curvature test
-# (Chiang and Zavala 2014) instead of MUMPS's inertia, no MUMPS scaling, a larger pivot tolerance
-IPOPT_LINEAR_ALGEBRA = {"ipopt.neg_curv_test_tol": 1e-11, "ipopt.mumps_scaling": 0, "ipopt.mumps_pivtol": 1e-4}
+# (Chiang and Zavala 2014) instead of MUMPS's inertia, no MUMPS scaling, a larger pivot tolerance, and
+# the AMD ordering (MUMPS's analysis of the 13 reference tests' KKT: 8.8 s, METIS (auto) 25.7, AMF 13.2)
+IPOPT_LINEAR_ALGEBRA = {"ipopt.neg_curv_test_tol": 1e-11, "ipopt.mumps_scaling": 0, "ipopt.mumps_pivtol": 1e-4,
+                        "ipopt.mumps_pivot_order": 0}
 
 
 class PeriodicTranscription:
