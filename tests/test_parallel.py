@@ -39,28 +39,31 @@ def test_a_bad_thread_count_is_named(monkeypatch, text):
 
 
 def test_casadi_releases_the_gil_while_it_integrates():
-    """A pure-Python thread keeps counting while CVODES runs in the main thread."""
-    x, p = ca.SX.sym("x"), ca.SX.sym("p")
-    grid = np.linspace(0.0, 2000.0, 4000).tolist()
-    f = ca.integrator("f", "cvodes", {"x": x, "p": p, "ode": -p * x * ca.sin(x) ** 2}, 0.0, grid,
-                      {"abstol": 1e-12, "reltol": 1e-12})
-    counted, stop = [0], threading.Event()
+    """A pure-Python thread runs in the middle of one long CVODES call (with the GIL held for the
+    whole call it could not run at all between the call's start and end)."""
+    x = ca.SX.sym("x", 2)
+    f = ca.integrator("f", "cvodes", {"x": x, "ode": ca.vertcat(x[1], -x[0])}, 0.0, 300.0,
+                      {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 10 ** 7})
+    stamps, stop = [], threading.Event()
 
-    def count():
+    def spin():
+        k = 0
         while not stop.is_set():
-            counted[0] += 1
+            k += 1
+            if k % 1000 == 0:
+                stamps.append(time.perf_counter())
 
-    spinner = threading.Thread(target=count)
+    spinner = threading.Thread(target=spin)
     spinner.start()
     time.sleep(0.05)
-    before = counted[0]
     start = time.perf_counter()
-    while time.perf_counter() - start < 0.3:
-        f(x0=1.0, p=1.0)
-    during = counted[0] - before
+    f(x0=[1.0, 0.0])
+    end = time.perf_counter()
     stop.set()
     spinner.join()
-    assert during > 1000  # with the GIL held for the whole call, the counter would hardly move
+    margin = 0.25 * (end - start)
+    assert end - start > 0.05  # long enough for the switch interval (5 ms) not to matter
+    assert any(start + margin < t < end - margin for t in stamps)
 
 
 def test_threaded_fit_evaluations_equal_serial_ones(monkeypatch):
