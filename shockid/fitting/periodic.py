@@ -102,7 +102,7 @@ class PeriodicTranscription:
         self.theta = ca.MX.sym("theta", problem.theta_size)
         self.layout = theta_layout(problem)
         self.grids = [loop.model_grid() for loop in problem.loops]
-        self.mass_row = self._mass_row(rig)
+        self.mass_row, self.mass_scale = oil_mass_row(rig, problem.base)
         self.meshes = [_mesh(np.asarray(grid), steps_per_cycle) for grid, _ in self.grids]
         ny = self.nz - 1
         firsts = [ca.MX.sym(f"z0_{i}", ny) for i in range(len(problem.loops))]
@@ -180,16 +180,6 @@ class PeriodicTranscription:
                                        global_rows[order].tolist(), global_cols[order].tolist())
         return ca.MX(sparsity, values[order.tolist()])
 
-    def _mass_row(self, rig) -> int:
-        """The state (not the stroke) whose scaled value moves the oil mass most, at the start's rest state."""
-        p0 = self.problem.base
-        z0 = np.asarray(rig.initial(p0)).ravel()
-        z = ca.SX.sym("z", self.nz)
-        gradient = np.abs(np.asarray(ca.Function("dm", [z], [ca.jacobian(rig.oil_mass(z, p0), z)])(z0)).ravel())
-        gradient[0] = -1.0
-        self.mass_scale = 1.0 / gradient.max()
-        return int(np.argmax(gradient))
-
     def parameters(self, test: int):
         """The flat parameter vector (MX) of test ``test`` as a function of theta."""
         nd = len(self.problem.damper_free)
@@ -235,6 +225,16 @@ class PeriodicTranscription:
                                              np.concatenate([flat[i], [loop.amplitude, loop.frequency]])))
             parts.append(states.ravel(order="F"))
         return np.concatenate(parts)
+
+
+def oil_mass_row(rig, p0) -> tuple[int, float]:
+    """The state (not the stroke) whose scaled value moves the oil mass most at the rest state of
+    ``p0``, and the factor that makes the oil-mass row's largest derivative 1."""
+    z0 = np.asarray(rig.initial(p0)).ravel()
+    z = ca.SX.sym("z", z0.size)
+    gradient = np.abs(np.asarray(ca.Function("dm", [z], [ca.jacobian(rig.oil_mass(z, p0), z)])(z0)).ravel())
+    gradient[0] = -1.0
+    return int(np.argmax(gradient)), 1.0 / gradient.max()
 
 
 def _variable_columns(theta_size: int, ny: int, counts: list[int], degree: int) -> list:

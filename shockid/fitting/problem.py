@@ -33,7 +33,7 @@ from shockid.simulation.rig import DamperRig
 from shockid.simulation.settings import SolverSettings, call_quietly
 from shockid.simulation.symbolic import structure_of
 
-SOLVERS = ("trf", "ipopt", "nlp")
+SOLVERS = ("trf", "ipopt", "nlp", "periodic")
 FAILURE_RESIDUAL = 10.0  # residual of every sample when the integrator fails: far above any fit's
 
 
@@ -156,14 +156,16 @@ class FitProblem:
         return bounds[:, 0], bounds[:, 1]
 
     # --- model evaluation -------------------------------------------------------------------
-    def model_forces(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    def model_forces(self, theta: np.ndarray, models=None) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per test: model force at each kept sample [N] (plus the load-cell offset, if free) and its
-        Jacobian (samples x theta)."""
+        Jacobian (samples x theta), by single shooting or by ``models`` (one per test, e.g. the
+        periodic loops of :func:`shockid.fitting.periodic_loop.periodic_models`)."""
         nd = len(self.damper_free)
+        models = self._models if models is None else models
         offsets = self.force_offsets(theta)
 
         def one(i):
-            (_, inverse), model = self._grids[i], self._models[i]
+            (_, inverse), model = self._grids[i], models[i]
             force, jac = model.evaluate(theta[self._layout[i, :nd]], self.bases[i],
                                         self.loops[i].amplitude, self.loops[i].frequency)
             force, jac = np.asarray(force).ravel()[inverse] + offsets[i], np.asarray(jac)[inverse]
@@ -173,7 +175,7 @@ class FitProblem:
                 full[:, self._layout[i, nd]] += self.free_parameters[nd].scale
             return force, full
 
-        return call_quietly(parallel_map, one, range(len(self._models)))
+        return call_quietly(parallel_map, one, range(len(models)))
 
     def force_offsets(self, theta: np.ndarray) -> np.ndarray:
         """Load-cell offset [N] of each test (zeros unless ``rig.force_offset`` is free)."""
@@ -192,7 +194,8 @@ class FitProblem:
         """The full parameter set at ``theta`` (per-test parameters and known conditions as for ``test``)."""
         values = np.array(apply_free(self.bases[test], [f.transform() for f in self.free_parameters],
                                      list(theta[self._layout[test]])), dtype=float)
-        return with_values(self.test_starts[test], dict(zip(self.names, values)))
+        changed = np.flatnonzero(values != self.bases[test])  # setting every entry costs ~0.2 s
+        return with_values(self.test_starts[test], {self.names[k]: values[k] for k in changed})
 
 
 def _check_free_and_fixed(free, fixed) -> None:
@@ -221,9 +224,10 @@ class _Objective:
 
     CACHE_SIZE = 8  # IPOPT asks for cost, gradient and Hessian at alternating points
 
-    def __init__(self, problem: FitProblem, progress=None):
+    def __init__(self, problem: FitProblem, progress=None, models=None):
         self.problem = problem
         self.progress = progress
+        self.models = models
         self.size = sum(loop.samples for loop in problem.loops)  # residuals of the tests (priors follow)
         self.weights = problem.residual_weights()
         self.failures = 0
@@ -235,7 +239,7 @@ class _Objective:
         if key not in self._cache:
             self.evaluations += 1
             try:
-                parts = self.problem.model_forces(theta)
+                parts = self.problem.model_forces(theta, self.models)
                 r = np.concatenate([(force - loop.force) * w for (force, _), loop, w
                                     in zip(parts, self.problem.loops, self.weights)])
                 J = np.vstack([jac * w[:, None] for (_, jac), w in zip(parts, self.weights)])
@@ -367,8 +371,13 @@ def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = No
         from shockid.fitting.periodic import fit_periodic
 
         return fit_periodic(problem, starts, lower, upper, max_iterations, no_cavitation)
-    solve = _solve_trf if method == "trf" else _solve_ipopt
-    objective = _Objective(problem, progress)
+    solve = _solve_ipopt if method == "ipopt" else _solve_trf
+    models = None
+    if method == "periodic":
+        from shockid.fitting.periodic_loop import periodic_models
+
+        models = periodic_models(problem)
+    objective = _Objective(problem, progress, models)
     t0 = time.perf_counter()
     best = None
     for s in starts:

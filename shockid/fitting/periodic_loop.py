@@ -1,0 +1,303 @@
+"""One test's periodic loop as a function of the parameters: the collocation equations of
+:mod:`shockid.fitting.periodic` solved by Newton's method, with the force's parameter Jacobian by
+the implicit function theorem.
+
+This is the reduced-space form of the periodic NLP (the ``"periodic"`` fit method): the states are
+not optimisation variables but the solution of the square system ``g(z, p) = 0`` (Radau IIA
+collocation on the test's mesh, periodicity, the oil mass fixed at its rest value), so that
+scipy's trust-region least squares works on the parameters alone, as in single shooting, and sees
+the exact periodic steady state of the discretised model instead of a simulation from rest.
+
+Per evaluation: the collocation residuals and their Jacobian come from three small SX functions
+(one collocation step, the outputs at a node, the oil-mass row), compiled once per model structure
+and free set (not per data set: the mesh and the stroke enter as inputs) and mapped over the
+steps; the sparse Jacobian ``G_z`` is assembled by index and factorised by SuperLU (scipy).
+Newton starts from the last solution moved by its parameter sensitivity (``z + dz/dtheta
+dtheta``), so a trust-region step costs two or three factorisations; the first evaluation starts
+from one CVODES simulation from rest (``discard_cycles`` dropped), as the full-space NLP does.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.sparse import csc_matrix
+
+from shockid.fitting.free import apply_free
+from shockid.simulation.compiled import compiled_functions
+from shockid.simulation.settings import call_quietly
+from shockid.simulation.symbolic import symbolic_rig
+
+NEWTON_TOLERANCE = 1e-10  # largest Newton step [scaled state] at which the loop counts as solved
+NEWTON_ITERATIONS = 15  # per start (the predicted one, then a fresh CVODES one)
+
+
+class PeriodicLoopModel:
+    """``evaluate(theta, base, amplitude, frequency) -> (force at the grid [N], d force / d theta)``
+    of one test, shaped as :class:`shockid.fitting.loop_model.LoopSensitivity`'s, by the periodic
+    collocation loop; it keeps the last solution to start the next one from."""
+
+    def __init__(self, kernels: "CollocationKernels", grid, discard_cycles: int, settings, steps_per_cycle: int):
+        from shockid.fitting.periodic import _mesh
+
+        self.kernels, self.discard_cycles, self.settings = kernels, discard_cycles, settings
+        self.phase = np.asarray(grid, dtype=float)
+        self.starts, self.lengths, self.sample_steps = _mesh(self.phase, steps_per_cycle)
+        self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.phase.size)
+        self.last = None  # (theta, z, dz/dtheta) of the last solution
+        self.newton_iterations = 0
+
+    def evaluate(self, theta, base, amplitude: float, frequency: float):
+        theta = np.asarray(theta, dtype=float)
+        p, dp = self.kernels.parameters(base, theta)
+        starts = []
+        if self.last is not None and self.last[1].size:
+            previous, z, sensitivity = self.last
+            starts.append(z + sensitivity @ (theta - previous))
+        starts.append(None)
+        for z in starts:
+            if z is None:
+                z = self.kernels.simulated_start(p, amplitude, frequency, self.starts, self.lengths,
+                                                 self.discard_cycles, self.settings)
+            solved = self._newton(z, p, dp, amplitude, frequency)
+            if solved is not None:
+                z, force, jacobian, sensitivity = solved
+                self.last = (theta.copy(), z, sensitivity)
+                return force, jacobian
+        raise RuntimeError("the periodic collocation loop did not converge (Newton's method)")
+
+    def _newton(self, z, p, dp, amplitude, frequency):
+        previous = None
+        for _ in range(NEWTON_ITERATIONS):
+            self.newton_iterations += 1
+            g, g_z, g_p, force, r_z, r_p = self.kernels.evaluate(self.pattern, z, p, amplitude, frequency,
+                                                                 self.starts, self.lengths, self.phase)
+            if not (np.all(np.isfinite(g)) and g_z.finite()):
+                return None
+            try:
+                g_z.factor()
+            except np.linalg.LinAlgError:
+                return None
+            step = g_z.solve(g)
+            z = z - step
+            size = float(np.max(np.abs(step)))
+            remaining = size if previous is None else size * min(1.0, size / previous)  # quadratic convergence
+            if remaining <= NEWTON_TOLERANCE:
+                sensitivity = -g_z.solve(g_p @ dp)
+                force = force - r_z @ step  # to first order at the final z
+                return z, force, r_p @ dp + r_z @ sensitivity, sensitivity
+            previous = size
+        return None
+
+
+class PeriodicJacobian:
+    """``G_z`` of one test's periodic collocation system, solved as a banded matrix bordered by the
+    start state: the steps' equations are banded in the collocation states (each step couples to the
+    previous step's end), and only the first step, the periodicity rows and the oil-mass row touch
+    ``y`` at ``phi_0``. LAPACK's banded LU (``dgbtrf``) plus a Schur complement of size ``ny``."""
+
+    def __init__(self, values, pattern, mass_row_values):
+        self.values, self.pattern, self.mass = values, pattern, mass_row_values  # values: steps' local nonzeros
+        self.ny, self.block, self.steps = pattern["ny"], pattern["block"], pattern["steps"]
+        self.lower, self.upper = pattern["band"]
+
+    def finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.values)) and np.all(np.isfinite(self.mass)))
+
+    def factor(self) -> None:
+        from scipy.linalg.lapack import dgbtrf
+
+        n, pattern = self.block * self.steps, self.pattern
+        band = np.zeros((2 * self.lower + self.upper + 1, n))
+        band.flat[pattern["band_positions"]] = self.values[pattern["band_entries"]]
+        self.lu, self.pivots, info = dgbtrf(band, self.lower, self.upper)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"singular periodic collocation Jacobian (dgbtrf info {info})")
+        border = np.zeros((n, self.ny))
+        border.flat[pattern["border_positions"]] = self.values[pattern["border_entries"]]
+        self.border_solved = self._banded_solve(border)
+        self.schur = np.linalg.inv(self._start_block() - self._border_rows(self.border_solved))
+
+    def _banded_solve(self, rhs):
+        from scipy.linalg.lapack import dgbtrs
+
+        return dgbtrs(self.lu, self.lower, self.upper, rhs, self.pivots)[0]
+
+    def _border_rows(self, u):
+        """The periodicity and oil-mass rows applied to the collocation part ``u`` of a solution."""
+        rows = u[self.pattern["last"] - self.ny + np.array(self.pattern["closing"])]
+        return np.vstack([rows, np.zeros((1,) + u.shape[1:])])
+
+    def _start_block(self):
+        closing = self.pattern["closing"]
+        rows = np.zeros((self.ny, self.ny))
+        rows[np.arange(len(closing)), closing] = -1.0
+        rows[-1] = self.mass
+        return rows
+
+    def solve(self, rhs):
+        """``G_z^-1 rhs`` (``rhs`` in the order of ``g``; the result in the order of ``z``)."""
+        vector = rhs.ndim == 1
+        rhs = rhs.reshape(rhs.shape[0], -1)
+        n = self.block * self.steps
+        u_rhs = self._banded_solve(np.ascontiguousarray(rhs[:n]))
+        start = self.schur @ (rhs[n:] - self._border_rows(u_rhs))
+        x = np.vstack([start, u_rhs - self.border_solved @ start])
+        return x.ravel() if vector else x
+
+
+class CollocationKernels:
+    """The compiled per-step, per-node and oil-mass functions of one structure and free set, and the
+    assembly of a test's ``g``, ``G_z``, ``G_p`` and its forces from them."""
+
+    def __init__(self, structure, transforms, degree: int, mass_row: int, mass_scale: float, jit: bool):
+        from shockid.fitting.periodic import _collocation_function
+
+        rig = symbolic_rig(*structure)
+        self.rig, self.structure, self.transforms, self.degree = rig, structure, transforms, degree
+        self.ny = ny = rig.z.shape[0] - 1
+        self.selected = sorted({i for entries, _, _ in transforms for i in entries})
+        self.mass_row, self.mass_scale = mass_row, mass_scale
+        p_selected = rig.p[self.selected] if self.selected else ca.SX(0, 1)
+        y0, Y = ca.SX.sym("y0", ny), ca.SX.sym("Y", ny, degree)
+        amplitude, frequency, t0, h = (ca.SX.sym(n) for n in ("amplitude", "frequency", "t0", "h"))
+        equations = ca.vec(_collocation_function(rig, degree)(y0, Y, rig.p, amplitude, frequency, t0, h))
+        local = ca.jacobian(equations, ca.vertcat(y0, ca.vec(Y)))
+        self.local_rows, self.local_cols = (np.asarray(v) for v in local.sparsity().get_triplet())
+        step = ca.Function("collocation_step", [y0, Y, rig.p, amplitude, frequency, t0, h],
+                           [equations, ca.vertcat(*local.nonzeros()),
+                            ca.vec(ca.densify(ca.jacobian(equations, p_selected)))])
+        force = rig.outputs(rig.z, rig.v, rig.p)[0]
+        node = ca.Function("node_force", [rig.z, rig.v, rig.p],
+                           [force, ca.densify(ca.jacobian(force, rig.z[1:])).T,
+                            ca.densify(ca.jacobian(force, p_selected)).T])
+        y = ca.SX.sym("y", ny)
+        mass = rig.oil_mass(ca.vertcat(0, y), rig.p) - rig.oil_mass(rig.initial(rig.p), rig.p)
+        oil = ca.Function("oil_mass_row", [y, rig.p], [mass, ca.densify(ca.jacobian(mass, y)).T,
+                                                      ca.densify(ca.jacobian(mass, p_selected)).T])
+        functions = [step, node, oil]
+        if jit:
+            functions = compiled_functions("periodic_kernels", functions) or functions
+        self.step, self.node, self.oil = functions
+
+    def parameters(self, base, theta):
+        """The flat parameter vector at ``theta`` and ``d p_selected / d theta``."""
+        p = np.asarray(apply_free(np.asarray(base, dtype=float), self.transforms, list(theta)), dtype=float)
+        dp = np.zeros((len(self.selected), theta.size))
+        row = {i: k for k, i in enumerate(self.selected)}
+        for j, (entries, log, scale) in enumerate(self.transforms):
+            for i in entries:
+                dp[row[i], j] = p[i] if log else scale
+        return p, dp
+
+    def pattern(self, steps: int, sample_steps, samples: int) -> dict:
+        """What one mesh needs: the columns of ``z`` holding the states at the samples, the
+        periodicity rows, and its own mapped calls (one per test, so that tests run on threads).
+        ``z = [y at phi_0; vec(Y)]``, ``Y`` the collocation states (``ny x degree`` per step)."""
+        ny, degree = self.ny, self.degree
+        closing = [r for r in range(ny) if r != self.mass_row - 1]
+        m = ny * degree
+        lower, upper = m + ny - 1, m - 1
+        k = np.repeat(np.arange(steps), self.local_rows.size)
+        rows = k * m + np.tile(self.local_rows, steps)
+        local_cols = np.tile(self.local_cols, steps)
+        on_start = local_cols < ny  # a step's start state: the border for step 0, Y_{k-1}'s end after
+        cols = np.where(on_start, (k - 1) * m + (degree - 1) * ny + local_cols, k * m + local_cols - ny)
+        in_band = ~(on_start & (k == 0))
+        return {"size": ny + m * steps, "closing": closing, "steps": steps, "ny": ny, "block": m,
+                "band": (lower, upper), "last": ny + ((steps - 1) * degree + degree - 1) * ny,
+                "band_entries": np.flatnonzero(in_band),
+                "band_positions": (lower + upper + rows[in_band] - cols[in_band]) * (m * steps) + cols[in_band],
+                "border_entries": np.flatnonzero(~in_band),
+                "border_positions": rows[~in_band] * ny + local_cols[~in_band],
+                "samples": _start_columns(np.asarray(sample_steps), ny, degree),
+                "step": _MappedCall(self.step.map(f"steps_{steps}", "serial", steps, [2, 3, 4], [])),
+                "oil": _MappedCall(self.oil),
+                "node": _MappedCall(self.node.map(f"nodes_{samples}", "serial", samples, [2], []))}
+
+    def evaluate(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
+        """``g``, ``G_z`` (a :class:`PeriodicJacobian`), ``G_p`` (dense, selected parameters), the
+        force at the sample phases [N] and its Jacobians ``R_z`` (sparse) and ``R_p`` at ``z``."""
+        ny, degree, steps = self.ny, self.degree, pattern["steps"]
+        m, nsel = ny * degree, len(self.selected)
+        Y = z[ny:].reshape(ny, degree * steps, order="F")
+        step_starts = np.hstack([z[:ny, None], Y[:, degree - 1::degree][:, :-1]])
+        eq, jac_y, jac_p = pattern["step"](
+            step_starts.ravel(order="F"), z[ny:], p, [amplitude], [frequency], starts, lengths)
+        mass, mass_y, mass_p = pattern["oil"](z[:ny], p)
+        closing = pattern["closing"]
+        g = np.concatenate([eq, z[pattern["last"] + np.array(closing)] - z[closing], [self.mass_scale * float(mass[0])]])
+        g_z = PeriodicJacobian(jac_y, pattern, self.mass_scale * mass_y)
+        g_p = np.zeros((pattern["size"], nsel))
+        g_p[:steps * m] = jac_p.reshape(steps, nsel, m).transpose(0, 2, 1).reshape(steps * m, nsel)
+        g_p[-1] = self.mass_scale * mass_p
+        scale = self.rig.model.state_scales[0]
+        columns = pattern["samples"]
+        nodes = np.vstack([amplitude * np.sin(2 * np.pi * phase) / scale, z[columns].T])
+        velocity = 2 * np.pi * frequency * amplitude * np.cos(2 * np.pi * phase)
+        force, force_y, force_p = pattern["node"](nodes.ravel(order="F"), velocity, p)
+        r_z = csc_matrix((force_y, (np.repeat(np.arange(phase.size), ny), columns.ravel())),
+                         shape=(phase.size, pattern["size"]))
+        return g, g_z, g_p, force, r_z, force_p.reshape(phase.size, nsel)
+
+    def simulated_start(self, p, amplitude, frequency, starts, lengths, discard_cycles: int, settings):
+        """``z`` from one CVODES simulation from rest at mid-stroke, ``discard_cycles`` dropped."""
+        from shockid.fitting.periodic import sine_states_integrator
+
+        points = np.asarray(ca.collocation_points(self.degree, "radau"))
+        times = (starts[:, None] + lengths[:, None] * points[None, :]).ravel()
+        grid = discard_cycles + np.concatenate([[starts[0]], times])
+        integrator = sine_states_integrator(self.structure, tuple(grid), settings)
+        states = np.asarray(call_quietly(integrator, self.rig.initial(p), np.concatenate([p, [amplitude, frequency]])))
+        return states.ravel(order="F")
+
+
+class _MappedCall:
+    """A CasADi function called through its buffer (numpy in, numpy out, no DM conversion):
+    ``call(*inputs)`` returns fresh copies of its outputs as flat column-major arrays."""
+
+    def __init__(self, function: ca.Function):
+        self.function = function
+        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self.buffer, self.trigger = function.buffer()
+        for i, out in enumerate(self.outputs):
+            self.buffer.set_res(i, memoryview(out))
+
+    def __call__(self, *inputs):
+        keep = [np.ascontiguousarray(x, dtype=float).ravel() for x in inputs]
+        for i, x in enumerate(keep):
+            if x.size != self.function.nnz_in(i):
+                raise ValueError(f"{self.function.name()}: input {i} has {x.size} values, expected "
+                                 f"{self.function.nnz_in(i)}")
+            self.buffer.set_arg(i, memoryview(x))
+        self.trigger()
+        return [out.copy() for out in self.outputs]
+
+
+def _start_columns(steps, ny: int, degree: int) -> np.ndarray:
+    """``(steps, ny)`` columns of ``z`` holding each step's start state: ``y`` at ``phi_0`` for the
+    first step, the previous step's last collocation state after it."""
+    previous_end = ny + ((steps - 1) * degree + degree - 1) * ny
+    base = np.where(steps == 0, 0, previous_end)
+    return base[:, None] + np.arange(ny)[None, :]
+
+
+@lru_cache(maxsize=16)
+def collocation_kernels(structure, transforms, degree: int, mass_row: int, mass_scale: float,
+                        jit: bool) -> CollocationKernels:
+    """Cached :class:`CollocationKernels` (the compiled library itself is cached on disk)."""
+    return CollocationKernels(structure, transforms, degree, mass_row, mass_scale, jit)
+
+
+def periodic_models(problem, steps_per_cycle: int | None = None) -> list[PeriodicLoopModel]:
+    """One :class:`PeriodicLoopModel` per test of ``problem`` (the mesh of :mod:`shockid.fitting.periodic`)."""
+    from shockid.fitting.periodic import DEGREE, STEPS_PER_CYCLE, oil_mass_row
+
+    rig = symbolic_rig(*problem.structure)
+    row, scale = oil_mass_row(rig, problem.base)
+    transforms = tuple(f.transform() for f in problem.damper_free)
+    kernels = collocation_kernels(problem.structure, transforms, DEGREE, row, scale, problem.settings.jit)
+    return [PeriodicLoopModel(kernels, loop.model_grid()[0], problem.discard_cycles, problem.settings,
+                              steps_per_cycle or STEPS_PER_CYCLE) for loop in problem.loops]
