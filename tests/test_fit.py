@@ -131,11 +131,11 @@ def test_an_integrator_failure_is_a_penalty_not_a_crash(monkeypatch):
     original = problem.model_forces
     calls = []
 
-    def sometimes_failing(theta):
+    def sometimes_failing(theta, models=None):
         calls.append(1)
         if len(calls) == 2:
             raise RuntimeError("CVODES: too much work")
-        return original(theta)
+        return original(theta, models)
 
     monkeypatch.setattr(problem, "model_forces", sometimes_failing)
     result = fit(problem)
