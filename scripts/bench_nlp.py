@@ -7,7 +7,7 @@ Cases (each a function returning table rows, so that ``bench_fit.py`` can import
 - :func:`reference_rows`: the shipped reference data (``measurements/reference_damper/``, 13 tests,
   the default free set and the load-cell offset) (``--reference``);
 - :func:`random_start_rows`: the share of seeded random starts (each parameter x1/3 to x3) that
-  reach the best cost (``--starts N``).
+  reach the best cost (``--starts N``), for trf, periodic and nlp.
 
 Each row: method, CPU time of this process (the C compiler's is not counted) and wall time,
 iterations, model evaluations, cost, converged, the largest difference of the estimates from trf's
@@ -31,6 +31,13 @@ case                        before (IPOPT inertia)  after
                                                      3.2, IPOPT 31, first compile 87 s wall)
 13 reference tests, trf     14 it, 25 s CPU / 12 s wall
 ==========================  =====================  ==============================================
+
+``periodic`` (the reduced-space form: Newton per test on the same collocation equations, trf on
+the parameters; :mod:`shockid.fitting.periodic_loop`), measured in one later run on the nearly idle
+machine: 4 tests x 5 parameters 11 it, 2.2 s wall (trf 2.8 s, nlp 8.3 s), estimates within 0.01
+trf standard errors (identical to nlp's to 1e-8); 13 reference tests 12 it, 10.7 s wall (trf 13.4
+s), up to 0.86 trf standard errors away (the discretisation bias nlp shares). Its kernels compile
+once per model structure and free set (~1 s), not per data set.
 
 Same optimum: 4 tests within 0.01 trf standard errors (stderr within 0.05 %); the 13 reference
 tests within 0.86 (the collocation's discretisation bias at 512 steps per cycle; stderr 0.3 %).
@@ -96,6 +103,9 @@ def compare(case: str, problem: FitProblem, max_iterations: int = 100, jit: bool
     start = [np.zeros(problem.theta_size)]
     trf, cpu = _timed(lambda: fit(problem, method="trf", max_iterations=max_iterations))
     rows = [_row(case, trf, cpu)]
+    for label in ("periodic (compile)", "periodic"):
+        periodic, cpu = _timed(lambda: fit(problem, method="periodic", max_iterations=max_iterations))
+        rows.append({**_row(case, periodic, cpu, trf), "method": label})
     variants = [("nlp", False)] + ([("nlp jit (compile)", True), ("nlp jit", True)] if jit else [])
     for label, compiled in variants:
         (nlp, diagnostics), cpu = _timed(lambda: solve_periodic(problem, start, lower, upper, max_iterations,
@@ -123,7 +133,7 @@ def reference_rows() -> list[dict]:
     return compare("reference data (13 tests)", reference_problem())
 
 
-def random_start_rows(count: int = 20, seed: int = 0) -> list[dict]:
+def random_start_rows(count: int = 20, seed: int = 0, methods=("trf", "periodic", "nlp")) -> list[dict]:
     """Per method: the share of ``count`` seeded starts (each parameter x1/3 to x3) reaching the
     method's best optimum: every estimate within ``SAME_OPTIMUM`` standard errors of the best-cost
     fit's (the NLP's discretised optimum differs slightly from single shooting's, so each method is
@@ -137,7 +147,7 @@ def random_start_rows(count: int = 20, seed: int = 0) -> list[dict]:
     starts = [np.clip(rng.uniform(-np.log(3), np.log(3), problem.theta_size), lower + margin, upper - margin)
               for _ in range(count)]
     rows = []
-    for method in ("trf", "nlp"):
+    for method in methods:
         t0, c0 = time.perf_counter(), time.process_time()
         results = [fit(problem, method=method, theta0=s) for s in starts]
         costs = [float(sum(x.nrmse ** 2 for x in result.tests)) for result in results]

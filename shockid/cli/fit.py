@@ -70,8 +70,11 @@ def register(sub) -> None:
                         "(repeatable; overrides the plan's [prior]): a MAP fit")
     p.add_argument("--init", metavar="FILE.toml", help="starting parameter set (default: the plan's init, else "
                                                        "the bundled damper of its topology)")
-    p.add_argument("--method", choices=("trf", "ipopt", "nlp"), default="trf",
-                   help="trf: trust-region least squares (default); ipopt: IPOPT with Gauss-Newton Hessian")
+    p.add_argument("--method", choices=("trf", "ipopt", "nlp", "periodic"), default="trf",
+                   help="trf: trust-region least squares on CVODES loops from rest (default); ipopt: IPOPT with "
+                        "Gauss-Newton Hessian; nlp: the periodic collocation NLP in IPOPT (states and parameters, "
+                        "constraints); periodic: the same periodic loops solved by Newton per test, trf on the "
+                        "parameters")
     p.add_argument("--no-cavitation", action="store_true",
                    help="nlp only: keep every chamber pressure above the oil's vapour pressure at every sample "
                         "(a binding constraint is reported)")

@@ -1,0 +1,109 @@
+"""The reduced-space periodic fit (method "periodic"): its Newton-solved collocation loop against the
+full-space NLP's equations (CasADi's own Jacobian), its implicit-function Jacobian against finite
+differences, recovery of known parameters, and the same optimum as the IPOPT NLP."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from shockid.fitting.loops import SineLoop
+from shockid.fitting.periodic import PeriodicTranscription, solve_periodic
+from shockid.fitting.periodic_loop import NEWTON_TOLERANCE, periodic_models
+from shockid.fitting.problem import FitProblem, fit
+
+from test_periodic_fit import FREE, _cvodes_loops, _start, _truth
+
+STEPS = 128  # collocation steps per cycle where a test sets the mesh
+
+
+def _problem(points=32, **kwargs):
+    truth = _truth()
+    return truth, FitProblem(_cvodes_loops(truth, points=points), initial=_start(truth), free=FREE, **kwargs)
+
+
+def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_casadis():
+    """At a perturbed state, g and G_z of the reduced-space kernels equal the full-space NLP's
+    constraints and CasADi's AD Jacobian of them (G_z^-1 g checked against that matrix); at Newton's
+    solution the NLP's constraints hold to the Newton tolerance."""
+    truth, problem = _problem(conditions=[{"thermal.temperature": t} for t in (293.15, 323.15)])
+    transcription = PeriodicTranscription(problem, steps_per_cycle=STEPS)
+    models = periodic_models(problem, steps_per_cycle=STEPS)
+    theta = np.array([0.1, -0.2])
+    w = transcription.initial_guess(theta)
+    w[theta.size:] += 1e-3 * np.random.default_rng(1).standard_normal(w.size - theta.size)  # states only
+    g_nlp = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w)).ravel()
+    G_nlp = ca.Function("G", [transcription.w], [ca.jacobian(transcription.g, transcription.w)])(w).sparse()
+    first = theta.size
+    for i, (model, loop) in enumerate(zip(models, problem.loops)):
+        p, _ = model.kernels.parameters(problem.bases[i], theta)
+        z = w[first:first + model.pattern["size"]]
+        g, g_z, *_ = model.kernels.evaluate(model.pattern, z, p, loop.amplitude, loop.frequency,
+                                            model.starts, model.lengths, model.phase)
+        rows = slice(i * z.size, (i + 1) * z.size)
+        assert np.max(np.abs(g - g_nlp[rows])) <= 1e-12 * np.max(np.abs(g_nlp[rows]))
+        g_z.factor()
+        x = g_z.solve(g)
+        block = G_nlp[rows, first:first + z.size]
+        assert np.max(np.abs(block @ x - g)) <= 1e-9 * np.max(np.abs(g))
+        model.evaluate(theta, problem.bases[i], loop.amplitude, loop.frequency)
+        w_solved = w.copy()
+        w_solved[first:first + z.size] = model.last[1]
+        g_solved = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w_solved)).ravel()
+        assert np.max(np.abs(g_solved[rows])) < 10 * NEWTON_TOLERANCE
+        first += z.size
+
+
+def test_the_force_jacobian_by_the_implicit_function_theorem_matches_finite_differences():
+    _, problem = _problem()
+    model = periodic_models(problem, steps_per_cycle=STEPS)[0]
+    loop = problem.loops[0]
+    theta = np.array([0.05, -0.1])
+    _, jacobian = model.evaluate(theta, problem.bases[0], loop.amplitude, loop.frequency)
+    for j in range(theta.size):
+        step = np.zeros_like(theta)
+        step[j] = 1e-5
+        up, _ = model.evaluate(theta + step, problem.bases[0], loop.amplitude, loop.frequency)
+        down, _ = model.evaluate(theta - step, problem.bases[0], loop.amplitude, loop.frequency)
+        difference = (up - down) / 2e-5
+        assert np.max(np.abs(jacobian[:, j] - difference)) <= 1e-5 * np.max(np.abs(difference))
+
+
+def test_noise_free_data_of_the_discretised_model_recover_the_truth():
+    """Data from the periodic loop itself at the truth: the fit must find it again from 20 % off."""
+    truth = _truth()
+    loops = _cvodes_loops(truth, points=32)
+    exact_problem = FitProblem(loops, initial=truth, free=FREE)
+    models = periodic_models(exact_problem)
+    exact = []
+    for i, (loop, model) in enumerate(zip(loops, models)):
+        force, _ = model.evaluate(np.zeros(2), exact_problem.bases[i], loop.amplitude, loop.frequency)
+        exact.append(SineLoop(loop.name, loop.amplitude, loop.frequency, loop.phase,
+                              force[loop.model_grid()[1]], loop.displacement))
+    result = fit(FitProblem(exact, initial=_start(truth), free=FREE), method="periodic")
+    assert result.converged and result.method == "periodic", result.message
+    assert result.estimates["gas.charge_pressure"].value == pytest.approx(0.45e6, rel=1e-6)
+    assert result.estimates["rebound_valve.bleed_area"].value == pytest.approx(3e-7, rel=1e-6)
+
+
+def test_the_reduced_space_fit_reaches_the_ipopt_nlps_optimum():
+    """The same discretised problem solved two ways (IPOPT on states and parameters; Newton per test
+    and trf on the parameters): the same estimates and standard errors."""
+    truth = _truth()
+    problem = FitProblem(_cvodes_loops(truth, noise=0.01, seed=4, points=32), initial=_start(truth), free=FREE)
+    lower, upper = problem.theta_bounds()
+    nlp, _ = solve_periodic(problem, [np.zeros(problem.theta_size)], lower, upper)
+    periodic = fit(problem, method="periodic")
+    assert periodic.converged and nlp.converged
+    for name, estimate in nlp.estimates.items():
+        assert abs(periodic.estimates[name].value - estimate.value) < 1e-3 * estimate.stderr, name
+        assert periodic.estimates[name].stderr == pytest.approx(estimate.stderr, rel=1e-3), name
+
+
+def test_periodic_is_a_fit_method_on_the_command_line(capsys):
+    from shockid.cli.main import main
+
+    assert main(["fit", "nothing.csv", "--method", "periodic"]) == 2
+    error = capsys.readouterr().err
+    assert "nothing.csv" in error and "invalid choice" not in error
