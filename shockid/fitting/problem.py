@@ -5,9 +5,11 @@ so every test counts by its weight whatever its force level or sample count, and
 weighted sum of squared NRMSEs. The model runs single shooting from rest at mid-stroke, the
 start-up cycle discarded; the Jacobian comes from forward sensitivities (:mod:`fit_sensitivity`).
 
-Two solvers: ``"trf"`` (scipy's trust-region reflective least squares, Levenberg-Marquardt-like,
-with bounds) and ``"ipopt"`` (IPOPT with the Gauss-Newton Hessian ``J^T J``). An integrator
-failure at a trial point is counted and answered with a finite penalty residual.
+Solvers: ``"trf"`` (scipy's trust-region reflective least squares, Levenberg-Marquardt-like,
+with bounds) and ``"ipopt"`` (IPOPT with the Gauss-Newton Hessian ``J^T J``); ``"periodic"`` is
+trf on the periodic collocation loops of :mod:`shockid.fitting.periodic_loop` instead of the
+simulations from rest, and ``"nlp"`` the full-space NLP of :mod:`shockid.fitting.periodic`. An
+integrator (or Newton) failure at a trial point is counted and answered with a finite penalty residual.
 
 Known conditions per test (``conditions``: the gas charge, clicker settings or temperature of each
 test) are held at their values in that test and are not fitted. Priors (``priors``: name ->
