@@ -74,8 +74,11 @@ def test_the_discretised_periodic_loop_matches_cvodes_from_rest(periodic_truth):
 
 
 def test_noise_free_data_of_the_discretised_model_recover_the_truth(periodic_truth):
-    """Data from the NLP's own loop at the truth: the optimiser must find it again from 20 % off."""
-    truth, loops, _, diagnostics = periodic_truth
+    """Data from the NLP's own loop at the truth: the optimiser must find it again from 20 % off.
+    The data come from the fit's own mesh (placed by the start's loop), the truth pinned by bounds."""
+    truth, loops, _, _ = periodic_truth
+    pinned = np.full(len(FREE), -np.log(1.2))  # both are fitted in log space from 1.2 x the truth
+    _, diagnostics = _solve(FitProblem(loops, initial=_start(truth), free=FREE), pinned, pinned, pinned)
     forces = np.split(diagnostics["model_force"], np.cumsum([loop.samples for loop in loops])[:-1])
     exact = [SineLoop(loop.name, loop.amplitude, loop.frequency, loop.phase, force, loop.displacement)
              for loop, force in zip(loops, forces)]

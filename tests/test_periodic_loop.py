@@ -35,13 +35,13 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
     w[theta.size:] += 1e-3 * np.random.default_rng(1).standard_normal(w.size - theta.size)  # states only
     g_nlp = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w)).ravel()
     G_nlp = ca.Function("G", [transcription.w], [ca.jacobian(transcription.g, transcription.w)])(w).sparse()
-    first = theta.size
+    first, row = theta.size, 0
     for i, (model, loop) in enumerate(zip(models, problem.loops)):
         p, _ = model.kernels.parameters(problem.bases[i], theta)
         z = w[first:first + model.pattern["size"]]
         g, g_z, *_ = model.kernels.evaluate(model.pattern, z, p, loop.amplitude, loop.frequency,
                                             model.starts, model.lengths, model.phase)
-        rows = slice(i * z.size, (i + 1) * z.size)
+        rows = slice(row, row + z.size)  # the tests' meshes differ: each is placed by its own loop
         assert np.max(np.abs(g - g_nlp[rows])) <= 1e-12 * np.max(np.abs(g_nlp[rows]))
         g_z.factor()
         x = g_z.solve(g)
@@ -52,7 +52,7 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
         w_solved[first:first + z.size] = model.last[1]
         g_solved = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w_solved)).ravel()
         assert np.max(np.abs(g_solved[rows])) < 10 * NEWTON_TOLERANCE
-        first += z.size
+        first, row = first + z.size, row + z.size
 
 
 def test_the_force_jacobian_by_the_implicit_function_theorem_matches_finite_differences():
@@ -71,14 +71,16 @@ def test_the_force_jacobian_by_the_implicit_function_theorem_matches_finite_diff
 
 
 def test_noise_free_data_of_the_discretised_model_recover_the_truth():
-    """Data from the periodic loop itself at the truth: the fit must find it again from 20 % off."""
+    """Data from the periodic loop itself at the truth, on the fit's own mesh (placed by the start's
+    loop): the fit must find the truth again from 20 % off."""
     truth = _truth()
     loops = _cvodes_loops(truth, points=32)
-    exact_problem = FitProblem(loops, initial=truth, free=FREE)
-    models = periodic_models(exact_problem)
+    start_problem = FitProblem(loops, initial=_start(truth), free=FREE)
+    models = periodic_models(start_problem)
+    pinned = np.full(len(FREE), -np.log(1.2))  # the truth: both are fitted in log space
     exact = []
     for i, (loop, model) in enumerate(zip(loops, models)):
-        force, _ = model.evaluate(np.zeros(2), exact_problem.bases[i], loop.amplitude, loop.frequency)
+        force, _ = model.evaluate(pinned, start_problem.bases[i], loop.amplitude, loop.frequency)
         exact.append(SineLoop(loop.name, loop.amplitude, loop.frequency, loop.phase,
                               force[loop.model_grid()[1]], loop.displacement))
     result = fit(FitProblem(exact, initial=_start(truth), free=FREE), method="periodic")

@@ -1,8 +1,9 @@
 """The fit as one sparse NLP: every test's loop as a periodic direct-collocation problem.
 
 Each test's cycle, from its first sample phase ``phi_0`` to ``phi_0 + 1``, is cut into steps at
-its sample phases (the loop's model grid), each sample interval subdivided into equal steps of at
-most ``1 / steps_per_cycle`` cycle. On every step, Radau IIA collocation (``DEGREE`` points, the
+its sample phases (the loop's model grid), each sample interval subdivided into equal steps, about
+``steps_per_cycle`` in all, spread by the curvature of the states of one CVODES simulation at the
+start parameters (:func:`adaptive_mesh`: where the valves switch and the stroke reverses). On every step, Radau IIA collocation (``DEGREE`` points, the
 last at the step's end) in normalised time, the rates divided by the frequency as in
 :meth:`SymbolicRig.sine_integrator`; the collocation states are decision variables, so the force at
 every sample is an algebraic output of a state (no interpolation, no second integration).
@@ -12,8 +13,8 @@ Constraints, per test:
 - the collocation equations (continuity is built in: a step starts where the last one ended);
 - the stroke is not a variable: ``x = A sin(2 pi tau)`` exactly at every point;
 - periodicity: the end of the last step equals the state at ``phi_0``, except for one row: with
-  periodicity alone the oil mass (the pressure level) is free, so the oil mass at ``phi_0`` equals
-  its value in the rest state at mid-stroke, replacing the periodicity row of the state that moves
+  periodicity alone the oil mass (the pressure level) is free, so the oil mass at ``phi_0`` (at
+  the stroke there: the rod's volume moves it) equals its value in the rest state at mid-stroke, replacing the periodicity row of the state that moves
   the mass most (the equations conserve the mass, so that row follows to discretisation accuracy);
 - optional: chamber pressures (``model.pressures``) above the vapour pressure at every sample
   (``no_cavitation``), valve lifts (outputs ``*_lift``) below ``max_lift``, and ``clamp_radius <
@@ -35,11 +36,12 @@ solution, by the implicit function theorem on the equality constraints
 shooting (CVODES), as for every method.
 
 Measured and rejected: multiple shooting with one CVODES call per sample interval (exact to the
-integrator tolerance) took 23 s per constraint Jacobian for one test of 128 samples. The Radau
-defects of a CVODES loop fall only as about ``h^2.6`` (the smooth valve switches are sharp): the
-periodic collocation loop differs from CVODES's (from rest, start-up dropped) by an NRMSE of
-4e-5 at 256 and 7e-6 at 512 steps per cycle (2 and 5 Hz, 50 mm), a small bias of the estimates
-against single shooting (see ``scripts/bench_nlp.py``).
+integrator tolerance) took 23 s per constraint Jacobian for one test of 128 samples. With equal
+steps the Radau defects fall only as about ``h^2.6`` (the smooth valve switches are sharp), and the
+oil-mass row once used the stroke 0 instead of the stroke at ``phi_0``: together they put the
+estimates on the 13 shipped reference tests up to 0.86 standard errors from single shooting's.
+With the stroke in the mass row and the curvature-placed mesh, the periodic loop is within 1e-8 to
+4e-6 (NRMSE) of CVODES's at rtol 1e-10, and the estimates within 0.01 standard errors of trf's.
 
 Measured for issue 11 (4 tests x 5 parameters, 18485 variables, 147776 Jacobian nonzeros, 2561 in
 the Gauss-Newton Hessian, which is empty on the states away from the samples): with MUMPS's inertia
@@ -76,7 +78,10 @@ VAPOUR_PRESSURE = 2e3  # Pa (absolute): the oil cavitates below this
 RADIUS_MARGIN = 1e-5  # m: the least clamp-to-outer-radius gap a shim stack keeps
 PRESSURE_SCALE = 1e6  # Pa: scale of the cavitation constraints
 LIFT_SCALE = 1e-3  # m: scale of the lift constraints
-STEPS_PER_CYCLE = 512  # the longest collocation step is 1/512 cycle
+STEPS_PER_CYCLE = 512  # collocation steps per cycle, spread by the states' curvature (at least one per sample)
+MONITOR_POINTS = 4096  # intervals per cycle of the simulation that places the steps
+MONITOR_POWER = 0.5  # steps spread as |y''|^0.5 (measured against 1/3 and 1/4: see adaptive_mesh)
+MONITOR_FLOOR = 0.05  # of the mean monitor, so that no part of the cycle is left without steps
 COST_SCALE = 1e4  # the cost (a weighted sum of squared NRMSEs, 1e-6 to 1e-2) times this is IPOPT's objective
 DEGREE = 3  # Radau IIA collocation points per step (order 5)
 # IPOPT's linear algebra, measured on 4 tests (see PeriodicSolver): the inertia-free curvature test
@@ -103,7 +108,7 @@ class PeriodicTranscription:
         self.layout = theta_layout(problem)
         self.grids = [loop.model_grid() for loop in problem.loops]
         self.mass_row, self.mass_scale = oil_mass_row(rig, problem.base)
-        self.meshes = [_mesh(np.asarray(grid), steps_per_cycle) for grid, _ in self.grids]
+        self.meshes = [loop_mesh(problem, i, steps_per_cycle) for i in range(len(problem.loops))]
         ny = self.nz - 1
         firsts = [ca.MX.sym(f"z0_{i}", ny) for i in range(len(problem.loops))]
         blocks = [ca.MX.sym(f"y{i}", ny, degree * mesh[0].size) for i, mesh in enumerate(self.meshes)]
@@ -125,7 +130,8 @@ class PeriodicTranscription:
             jacobian_blocks.append(self._collocation_jacobian(i, step_starts, block, loop, columns[i]))
             closing = [r for r in range(ny) if r != self.mass_row - 1]
             equalities.append((ends[:, -1] - first)[closing])
-            z_first = ca.vertcat(0, first)
+            stroke_first = loop.amplitude * np.sin(2 * np.pi * grid[0]) / self.model.state_scales[0]
+            z_first = ca.vertcat(stroke_first, first)  # the oil mass depends on the stroke (the rod's volume)
             equalities.append(self.mass_scale * (rig.oil_mass(z_first, p) - rig.oil_mass(rig.initial(p), p)))
             jacobian_blocks.append(ca.jacobian(ca.vertcat(equalities[-2], equalities[-1]), self.w))
             phase = np.asarray(grid)
@@ -255,12 +261,37 @@ def _variable_columns(theta_size: int, ny: int, counts: list[int], degree: int) 
     return [make(first) for first in offsets[:-1]]
 
 
-def _mesh(phase: np.ndarray, steps_per_cycle: int):
-    """Collocation steps over one cycle from ``phase[0]``: every sample interval (the last one closing
-    the cycle) cut into equal steps of at most ``1 / steps_per_cycle``. Returns the step starts and
-    lengths [cycles] and the index of the step that starts at each sample."""
-    lengths = np.diff(np.append(phase, phase[0] + 1.0))
-    cuts = np.maximum(1, np.ceil(lengths * steps_per_cycle - 1e-9)).astype(int)
+def loop_mesh(problem, test: int, steps_per_cycle: int):
+    """The collocation steps of test ``test`` (see :func:`adaptive_mesh`), placed by the states of one
+    CVODES simulation at the start parameters (from rest, ``discard_cycles`` dropped)."""
+    loop = problem.loops[test]
+    phase = np.asarray(loop.model_grid()[0])
+    rig = symbolic_rig(*problem.structure)
+    grid = problem.discard_cycles + phase[0] + np.arange(MONITOR_POINTS + 1) / MONITOR_POINTS
+    p = problem.bases[test]
+    states = np.asarray(call_quietly(sine_states_integrator(problem.structure, tuple(grid), problem.settings),
+                                     rig.initial(p), np.concatenate([p, [loop.amplitude, loop.frequency]])))
+    curvature = np.max(np.abs(np.diff(states, n=2, axis=1)), axis=0) * MONITOR_POINTS ** 2
+    return adaptive_mesh(phase, steps_per_cycle, np.concatenate([[curvature[0]], curvature]))
+
+
+def adaptive_mesh(phase: np.ndarray, steps_per_cycle: int, curvature: np.ndarray):
+    """Collocation steps over one cycle from ``phase[0]``: about ``steps_per_cycle`` steps spread in
+    proportion to ``curvature ** MONITOR_POWER`` (the largest second derivative of the scaled states
+    on ``curvature.size`` equal intervals of the cycle), plus a floor, every sample interval (the last
+    one closing the cycle) cut into at least one step of equal parts. Returns the step starts and
+    lengths [cycles] and the index of the step that starts at each sample.
+
+    Measured on the 13 shipped reference tests (NRMSE of the periodic loop against CVODES at rtol
+    1e-10): steps of at most 1/512 cycle (about 810 per test here) 7e-8 to 1.1e-4; this mesh with the
+    same count 1e-8 to 4e-6, and with 575 steps 1.3e-7 to 3e-5."""
+    monitor = curvature ** MONITOR_POWER
+    monitor = monitor + MONITOR_FLOOR * monitor.mean()
+    cumulative = np.concatenate([[0.0], np.cumsum(monitor)])
+    ends = np.append(phase, phase[0] + 1.0) - phase[0]
+    share = np.diff(np.interp(ends, np.linspace(0.0, 1.0, monitor.size + 1), cumulative)) / cumulative[-1]
+    cuts = np.maximum(1, np.round(share * steps_per_cycle)).astype(int)
+    lengths = np.diff(ends)
     starts = np.concatenate([p + h / n * np.arange(n) for p, h, n in zip(phase, lengths, cuts)])
     step_lengths = np.repeat(lengths / cuts, cuts)
     first_steps = np.concatenate([[0], np.cumsum(cuts)[:-1]])

@@ -39,12 +39,10 @@ class PeriodicLoopModel:
     of one test, shaped as :class:`shockid.fitting.loop_model.LoopSensitivity`'s, by the periodic
     collocation loop; it keeps the last solution to start the next one from."""
 
-    def __init__(self, kernels: "CollocationKernels", grid, discard_cycles: int, settings, steps_per_cycle: int):
-        from shockid.fitting.periodic import _mesh
-
+    def __init__(self, kernels: "CollocationKernels", grid, mesh, discard_cycles: int, settings):
         self.kernels, self.discard_cycles, self.settings = kernels, discard_cycles, settings
         self.phase = np.asarray(grid, dtype=float)
-        self.starts, self.lengths, self.sample_steps = _mesh(self.phase, steps_per_cycle)
+        self.starts, self.lengths, self.sample_steps = mesh
         self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.phase.size)
         self.last = None  # (theta, z, dz/dtheta) of the last solution
         self.newton_iterations = 0
@@ -173,9 +171,9 @@ class CollocationKernels:
         node = ca.Function("node_force", [rig.z, rig.v, rig.p],
                            [force, ca.densify(ca.jacobian(force, rig.z[1:])).T,
                             ca.densify(ca.jacobian(force, p_selected)).T])
-        y = ca.SX.sym("y", ny)
-        mass = rig.oil_mass(ca.vertcat(0, y), rig.p) - rig.oil_mass(rig.initial(rig.p), rig.p)
-        oil = ca.Function("oil_mass_row", [y, rig.p], [mass, ca.densify(ca.jacobian(mass, y)).T,
+        y, stroke = ca.SX.sym("y", ny), ca.SX.sym("stroke")
+        mass = rig.oil_mass(ca.vertcat(stroke, y), rig.p) - rig.oil_mass(rig.initial(rig.p), rig.p)
+        oil = ca.Function("oil_mass_row", [stroke, y, rig.p], [mass, ca.densify(ca.jacobian(mass, y)).T,
                                                       ca.densify(ca.jacobian(mass, p_selected)).T])
         functions = [step, node, oil]
         if jit:
@@ -226,14 +224,14 @@ class CollocationKernels:
         step_starts = np.hstack([z[:ny, None], Y[:, degree - 1::degree][:, :-1]])
         eq, jac_y, jac_p = pattern["step"](
             step_starts.ravel(order="F"), z[ny:], p, [amplitude], [frequency], starts, lengths)
-        mass, mass_y, mass_p = pattern["oil"](z[:ny], p)
+        scale = self.rig.model.state_scales[0]
+        mass, mass_y, mass_p = pattern["oil"]([amplitude * np.sin(2 * np.pi * phase[0]) / scale], z[:ny], p)
         closing = pattern["closing"]
         g = np.concatenate([eq, z[pattern["last"] + np.array(closing)] - z[closing], [self.mass_scale * float(mass[0])]])
         g_z = PeriodicJacobian(jac_y, pattern, self.mass_scale * mass_y)
         g_p = np.zeros((pattern["size"], nsel))
         g_p[:steps * m] = jac_p.reshape(steps, nsel, m).transpose(0, 2, 1).reshape(steps * m, nsel)
         g_p[-1] = self.mass_scale * mass_p
-        scale = self.rig.model.state_scales[0]
         columns = pattern["samples"]
         nodes = np.vstack([amplitude * np.sin(2 * np.pi * phase) / scale, z[columns].T])
         velocity = 2 * np.pi * frequency * amplitude * np.cos(2 * np.pi * phase)
@@ -293,11 +291,11 @@ def collocation_kernels(structure, transforms, degree: int, mass_row: int, mass_
 
 def periodic_models(problem, steps_per_cycle: int | None = None) -> list[PeriodicLoopModel]:
     """One :class:`PeriodicLoopModel` per test of ``problem`` (the mesh of :mod:`shockid.fitting.periodic`)."""
-    from shockid.fitting.periodic import DEGREE, STEPS_PER_CYCLE, oil_mass_row
+    from shockid.fitting.periodic import DEGREE, STEPS_PER_CYCLE, loop_mesh, oil_mass_row
 
     rig = symbolic_rig(*problem.structure)
     row, scale = oil_mass_row(rig, problem.base)
     transforms = tuple(f.transform() for f in problem.damper_free)
     kernels = collocation_kernels(problem.structure, transforms, DEGREE, row, scale, problem.settings.jit)
-    return [PeriodicLoopModel(kernels, loop.model_grid()[0], problem.discard_cycles, problem.settings,
-                              steps_per_cycle or STEPS_PER_CYCLE) for loop in problem.loops]
+    return [PeriodicLoopModel(kernels, loop.model_grid()[0], loop_mesh(problem, i, steps_per_cycle or STEPS_PER_CYCLE),
+                              problem.discard_cycles, problem.settings) for i, loop in enumerate(problem.loops)]
