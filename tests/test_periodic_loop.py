@@ -10,7 +10,7 @@ import pytest
 
 from shockid.fitting.loops import SineLoop
 from shockid.fitting.periodic import PeriodicTranscription, solve_periodic
-from shockid.fitting.periodic_loop import NEWTON_TOLERANCE, periodic_models
+from shockid.fitting.periodic_loop import periodic_models
 from shockid.fitting.problem import FitProblem, fit
 
 from test_periodic_fit import FREE, _cvodes_loops, _start, _truth
@@ -39,7 +39,7 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
     for i, (model, loop) in enumerate(zip(models, problem.loops)):
         p, _ = model.kernels.parameters(problem.bases[i], theta)
         z = w[first:first + model.pattern["size"]]
-        g, g_z, *_ = model.kernels.evaluate(model.pattern, z, p, loop.amplitude, loop.frequency,
+        g, g_z = model.kernels.linearise(model.pattern, z, p, loop.amplitude, loop.frequency,
                                             model.starts, model.lengths, model.phase)
         rows = slice(row, row + z.size)  # the tests' meshes differ: each is placed by its own loop
         assert np.max(np.abs(g - g_nlp[rows])) <= 1e-12 * np.max(np.abs(g_nlp[rows]))
@@ -51,7 +51,7 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
         w_solved = w.copy()
         w_solved[first:first + z.size] = model.last[1]
         g_solved = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w_solved)).ravel()
-        assert np.max(np.abs(g_solved[rows])) < 10 * NEWTON_TOLERANCE
+        assert np.max(np.abs(g_solved[rows])) < 1e-10  # scaled states: Newton converges quadratically
         first, row = first + z.size, row + z.size
 
 

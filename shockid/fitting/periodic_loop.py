@@ -30,7 +30,7 @@ from shockid.simulation.compiled import compiled_functions
 from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
 
-NEWTON_TOLERANCE = 1e-10  # largest Newton step [scaled state] at which the loop counts as solved
+NEWTON_TOLERANCE = 1e-8  # largest Newton step [scaled state] at which the loop counts as solved
 NEWTON_ITERATIONS = 15  # per start (the predicted one, then a fresh CVODES one)
 
 
@@ -70,8 +70,8 @@ class PeriodicLoopModel:
         previous = None
         for _ in range(NEWTON_ITERATIONS):
             self.newton_iterations += 1
-            g, g_z, g_p, force, r_z, r_p = self.kernels.evaluate(self.pattern, z, p, amplitude, frequency,
-                                                                 self.starts, self.lengths, self.phase)
+            g, g_z = self.kernels.linearise(self.pattern, z, p, amplitude, frequency, self.starts, self.lengths,
+                                            self.phase)
             if not (np.all(np.isfinite(g)) and g_z.finite()):
                 return None
             try:
@@ -79,70 +79,69 @@ class PeriodicLoopModel:
             except np.linalg.LinAlgError:
                 return None
             step = g_z.solve(g)
-            z = z - step
             size = float(np.max(np.abs(step)))
             remaining = size if previous is None else size * min(1.0, size / previous)  # quadratic convergence
             if remaining <= NEWTON_TOLERANCE:
+                g_p, force, r_z, r_p = self.kernels.derivatives(self.pattern, z, p, amplitude, frequency,
+                                                                self.starts, self.lengths, self.phase)
                 sensitivity = -g_z.solve(g_p @ dp)
                 force = force - r_z @ step  # to first order at the final z
-                return z, force, r_p @ dp + r_z @ sensitivity, sensitivity
+                return z - step, force, r_p @ dp + r_z @ sensitivity, sensitivity
+            z = z - step
             previous = size
         return None
 
 
 class PeriodicJacobian:
-    """``G_z`` of one test's periodic collocation system, solved as a banded matrix bordered by the
-    start state: the steps' equations are banded in the collocation states (each step couples to the
-    previous step's end), and only the first step, the periodicity rows and the oil-mass row touch
-    ``y`` at ``phi_0``. LAPACK's banded LU (``dgbtrf``) plus a Schur complement of size ``ny``."""
+    """``G_z`` of one test's periodic collocation system, solved by its structure: step ``k``'s
+    equations ``B_k s_k + A_k Y_k = r_k`` couple its collocation states ``Y_k`` to its start ``s_k``
+    (the previous step's end, ``y`` at ``phi_0`` for the first), so ``Y_k = A_k^-1 (r_k - B_k s_k)``
+    and the ends follow the affine recursion ``s_{k+1} = a_k - E_k s_k``, whose composition over
+    the cycle is computed by a parallel prefix scan (numpy's batched matrix products, log2(steps)
+    levels); the periodicity and oil-mass rows then fix ``y`` at ``phi_0`` (an ``ny x ny`` system)."""
 
-    def __init__(self, values, pattern, mass_row_values):
-        self.values, self.pattern, self.mass = values, pattern, mass_row_values  # values: steps' local nonzeros
+    def __init__(self, solved, pattern, mass_row_values):
         self.ny, self.block, self.steps = pattern["ny"], pattern["block"], pattern["steps"]
-        self.lower, self.upper = pattern["band"]
+        # per step, column-major: A_k^-1 B_k (block x ny), then A_k^-1 (block x block)
+        solved = solved.reshape(self.steps, self.ny + self.block, self.block).transpose(0, 2, 1)
+        self.coupling, self.inverse = solved[:, :, :self.ny], solved[:, :, self.ny:]
+        self.closing, self.mass = pattern["closing"], mass_row_values
 
     def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.values)) and np.all(np.isfinite(self.mass)))
+        return bool(np.all(np.isfinite(self.inverse)) and np.all(np.isfinite(self.coupling))
+                    and np.all(np.isfinite(self.mass)))
 
     def factor(self) -> None:
-        from scipy.linalg.lapack import dgbtrf
-
-        n, pattern = self.block * self.steps, self.pattern
-        band = np.zeros((2 * self.lower + self.upper + 1, n))
-        band.flat[pattern["band_positions"]] = self.values[pattern["band_entries"]]
-        self.lu, self.pivots, info = dgbtrf(band, self.lower, self.upper)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"singular periodic collocation Jacobian (dgbtrf info {info})")
-        border = np.zeros((n, self.ny))
-        border.flat[pattern["border_positions"]] = self.values[pattern["border_entries"]]
-        self.border_solved = self._banded_solve(border)
-        self.schur = np.linalg.inv(self._start_block() - self._border_rows(self.border_solved))
-
-    def _banded_solve(self, rhs):
-        from scipy.linalg.lapack import dgbtrs
-
-        return dgbtrs(self.lu, self.lower, self.upper, rhs, self.pivots)[0]
-
-    def _border_rows(self, u):
-        """The periodicity and oil-mass rows applied to the collocation part ``u`` of a solution."""
-        rows = u[self.pattern["last"] - self.ny + np.array(self.pattern["closing"])]
-        return np.vstack([rows, np.zeros((1,) + u.shape[1:])])
-
-    def _start_block(self):
-        closing = self.pattern["closing"]
-        rows = np.zeros((self.ny, self.ny))
-        rows[np.arange(len(closing)), closing] = -1.0
-        rows[-1] = self.mass
-        return rows
+        ny = self.ny
+        products = -self.coupling[:, -ny:, :]  # the end's dependence on the start: -E_k
+        self.levels = []
+        shift = 1
+        while shift < self.steps:
+            self.levels.append((shift, products))
+            products = np.concatenate([products[:shift], products[shift:] @ products[:-shift]])
+            shift *= 2
+        self.products = products  # products[k] = (-E_k) ... (-E_0)
+        border = np.zeros((ny, ny))
+        border[np.arange(len(self.closing)), self.closing] = -1.0
+        border[:len(self.closing)] += products[-1][self.closing]
+        border[-1] = self.mass
+        self.border_inverse = np.linalg.inv(border)
 
     def solve(self, rhs):
         """``G_z^-1 rhs`` (``rhs`` in the order of ``g``; the result in the order of ``z``)."""
         vector = rhs.ndim == 1
         rhs = rhs.reshape(rhs.shape[0], -1)
-        n = self.block * self.steps
-        u_rhs = self._banded_solve(np.ascontiguousarray(rhs[:n]))
-        start = self.schur @ (rhs[n:] - self._border_rows(u_rhs))
-        x = np.vstack([start, u_rhs - self.border_solved @ start])
+        ny, m, steps = self.ny, self.block, self.steps
+        a = self.inverse @ rhs[:m * steps].reshape(steps, m, -1)
+        offsets = a[:, -ny:, :]
+        for shift, products in self.levels:
+            offsets = np.concatenate([offsets[:shift], products[shift:] @ offsets[:-shift] + offsets[shift:]])
+        end = offsets[-1]  # the cycle's end state is products[-1] @ y0 + end
+        start = self.border_inverse @ np.vstack([rhs[m * steps:m * steps + len(self.closing)] - end[self.closing],
+                                                 rhs[-1:]])
+        starts = np.concatenate([start[None], self.products[:-1] @ start + offsets[:-1]])
+        states = a - self.coupling @ starts
+        x = np.vstack([start, states.reshape(m * steps, -1)])
         return x.ravel() if vector else x
 
 
@@ -162,11 +161,13 @@ class CollocationKernels:
         y0, Y = ca.SX.sym("y0", ny), ca.SX.sym("Y", ny, degree)
         amplitude, frequency, t0, h = (ca.SX.sym(n) for n in ("amplitude", "frequency", "t0", "h"))
         equations = ca.vec(_collocation_function(rig, degree)(y0, Y, rig.p, amplitude, frequency, t0, h))
-        local = ca.jacobian(equations, ca.vertcat(y0, ca.vec(Y)))
-        self.local_rows, self.local_cols = (np.asarray(v) for v in local.sparsity().get_triplet())
-        step = ca.Function("collocation_step", [y0, Y, rig.p, amplitude, frequency, t0, h],
-                           [equations, ca.vertcat(*local.nonzeros()),
-                            ca.vec(ca.densify(ca.jacobian(equations, p_selected)))])
+        local = ca.densify(ca.jacobian(equations, ca.vec(Y)))
+        # A^-1 [B, I] per step (A = d eq / d Y, B = d eq / d y0), by CasADi's symbolic QR, in the compiled kernel
+        solved = ca.solve(local, ca.horzcat(ca.densify(ca.jacobian(equations, y0)), ca.SX.eye(ny * degree)))
+        inputs = [y0, Y, rig.p, amplitude, frequency, t0, h]
+        step = ca.Function("collocation_step", inputs, [equations, ca.vec(solved)])
+        step_parameters = ca.Function("collocation_parameters", inputs,
+                                      [ca.vec(ca.densify(ca.jacobian(equations, p_selected)))])
         force = rig.outputs(rig.z, rig.v, rig.p)[0]
         node = ca.Function("node_force", [rig.z, rig.v, rig.p],
                            [force, ca.densify(ca.jacobian(force, rig.z[1:])).T,
@@ -175,10 +176,10 @@ class CollocationKernels:
         mass = rig.oil_mass(ca.vertcat(stroke, y), rig.p) - rig.oil_mass(rig.initial(rig.p), rig.p)
         oil = ca.Function("oil_mass_row", [stroke, y, rig.p], [mass, ca.densify(ca.jacobian(mass, y)).T,
                                                       ca.densify(ca.jacobian(mass, p_selected)).T])
-        functions = [step, node, oil]
+        functions = [step, step_parameters, node, oil]
         if jit:
             functions = compiled_functions("periodic_kernels", functions) or functions
-        self.step, self.node, self.oil = functions
+        self.step, self.step_parameters, self.node, self.oil = functions
 
     def parameters(self, base, theta):
         """The flat parameter vector at ``theta`` and ``d p_selected / d theta``."""
@@ -196,49 +197,54 @@ class CollocationKernels:
         ``z = [y at phi_0; vec(Y)]``, ``Y`` the collocation states (``ny x degree`` per step)."""
         ny, degree = self.ny, self.degree
         closing = [r for r in range(ny) if r != self.mass_row - 1]
-        m = ny * degree
-        lower, upper = m + ny - 1, m - 1
-        k = np.repeat(np.arange(steps), self.local_rows.size)
-        rows = k * m + np.tile(self.local_rows, steps)
-        local_cols = np.tile(self.local_cols, steps)
-        on_start = local_cols < ny  # a step's start state: the border for step 0, Y_{k-1}'s end after
-        cols = np.where(on_start, (k - 1) * m + (degree - 1) * ny + local_cols, k * m + local_cols - ny)
-        in_band = ~(on_start & (k == 0))
-        return {"size": ny + m * steps, "closing": closing, "steps": steps, "ny": ny, "block": m,
-                "band": (lower, upper), "last": ny + ((steps - 1) * degree + degree - 1) * ny,
-                "band_entries": np.flatnonzero(in_band),
-                "band_positions": (lower + upper + rows[in_band] - cols[in_band]) * (m * steps) + cols[in_band],
-                "border_entries": np.flatnonzero(~in_band),
-                "border_positions": rows[~in_band] * ny + local_cols[~in_band],
+        return {"size": ny + ny * degree * steps, "closing": closing, "steps": steps, "ny": ny, "block": ny * degree,
+                "last": ny + ((steps - 1) * degree + degree - 1) * ny,
                 "samples": _start_columns(np.asarray(sample_steps), ny, degree),
                 "step": _MappedCall(self.step.map(f"steps_{steps}", "serial", steps, [2, 3, 4], [])),
+                "step_parameters": _MappedCall(self.step_parameters.map(f"step_parameters_{steps}", "serial", steps,
+                                                                        [2, 3, 4], [])),
                 "oil": _MappedCall(self.oil),
                 "node": _MappedCall(self.node.map(f"nodes_{samples}", "serial", samples, [2], []))}
 
-    def evaluate(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
-        """``g``, ``G_z`` (a :class:`PeriodicJacobian`), ``G_p`` (dense, selected parameters), the
-        force at the sample phases [N] and its Jacobians ``R_z`` (sparse) and ``R_p`` at ``z``."""
+    def linearise(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
+        """``g`` and ``G_z`` (a :class:`PeriodicJacobian`, not yet factorised) at the states ``z``."""
+        ny, steps = self.ny, pattern["steps"]
+        eq, solved = pattern["step"](self._step_starts(z, steps), z[ny:], p, [amplitude], [frequency], starts, lengths)
+        rows, mass_y, _ = self._closing_and_mass(pattern, z, p, amplitude, phase)
+        return np.concatenate([eq, rows]), PeriodicJacobian(solved, pattern, mass_y)
+
+    def derivatives(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
+        """At the states ``z``: ``G_p`` (dense, the selected parameters), the force at the sample
+        phases [N] and its Jacobians ``R_z`` (sparse) and ``R_p``."""
         ny, degree, steps = self.ny, self.degree, pattern["steps"]
         m, nsel = ny * degree, len(self.selected)
-        Y = z[ny:].reshape(ny, degree * steps, order="F")
-        step_starts = np.hstack([z[:ny, None], Y[:, degree - 1::degree][:, :-1]])
-        eq, jac_y, jac_p = pattern["step"](
-            step_starts.ravel(order="F"), z[ny:], p, [amplitude], [frequency], starts, lengths)
-        scale = self.rig.model.state_scales[0]
-        mass, mass_y, mass_p = pattern["oil"]([amplitude * np.sin(2 * np.pi * phase[0]) / scale], z[:ny], p)
-        closing = pattern["closing"]
-        g = np.concatenate([eq, z[pattern["last"] + np.array(closing)] - z[closing], [self.mass_scale * float(mass[0])]])
-        g_z = PeriodicJacobian(jac_y, pattern, self.mass_scale * mass_y)
+        (jac_p,) = pattern["step_parameters"](self._step_starts(z, steps), z[ny:], p, [amplitude], [frequency],
+                                              starts, lengths)
         g_p = np.zeros((pattern["size"], nsel))
         g_p[:steps * m] = jac_p.reshape(steps, nsel, m).transpose(0, 2, 1).reshape(steps * m, nsel)
-        g_p[-1] = self.mass_scale * mass_p
+        g_p[-1] = self._closing_and_mass(pattern, z, p, amplitude, phase)[2]
+        scale = self.rig.model.state_scales[0]
         columns = pattern["samples"]
         nodes = np.vstack([amplitude * np.sin(2 * np.pi * phase) / scale, z[columns].T])
         velocity = 2 * np.pi * frequency * amplitude * np.cos(2 * np.pi * phase)
         force, force_y, force_p = pattern["node"](nodes.ravel(order="F"), velocity, p)
         r_z = csc_matrix((force_y, (np.repeat(np.arange(phase.size), ny), columns.ravel())),
                          shape=(phase.size, pattern["size"]))
-        return g, g_z, g_p, force, r_z, force_p.reshape(phase.size, nsel)
+        return g_p, force, r_z, force_p.reshape(phase.size, nsel)
+
+    def _step_starts(self, z, steps):
+        """Each step's start state, column-major ``ny x steps``: ``y`` at ``phi_0``, then the steps' ends."""
+        ny, degree = self.ny, self.degree
+        ends = z[ny:].reshape(ny, degree * steps, order="F")[:, degree - 1::degree]
+        return np.hstack([z[:ny, None], ends[:, :-1]]).ravel(order="F")
+
+    def _closing_and_mass(self, pattern, z, p, amplitude, phase):
+        """The periodicity and oil-mass rows of ``g`` and the mass row's derivatives (states, parameters)."""
+        scale = self.rig.model.state_scales[0]
+        mass, mass_y, mass_p = pattern["oil"]([amplitude * np.sin(2 * np.pi * phase[0]) / scale], z[:self.ny], p)
+        closing = pattern["closing"]
+        rows = np.concatenate([z[pattern["last"] + np.array(closing)] - z[closing], [self.mass_scale * float(mass[0])]])
+        return rows, self.mass_scale * mass_y, self.mass_scale * mass_p
 
     def simulated_start(self, p, amplitude, frequency, starts, lengths, discard_cycles: int, settings):
         """``z`` from one CVODES simulation from rest at mid-stroke, ``discard_cycles`` dropped."""
