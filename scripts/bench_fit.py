@@ -1,8 +1,10 @@
 """Benchmark: fit 4 sine tests with 5 free parameters from a 30 % perturbed start.
 
 Compares, in one run and on the same seeded synthetic data (0.5 % force noise), shockid's
-trust-region least squares (exact forward sensitivities, the default), shockid's IPOPT with the
-Gauss-Newton Hessian, and the baseline a user might write: scipy ``least_squares`` with a
+trust-region least squares (exact forward sensitivities), shockid's IPOPT with the
+Gauss-Newton Hessian, the periodic method (fit()'s default: the periodic collocation loops solved
+by Newton per test, trf on the parameters; its time is the one the 1 s goal is judged by), and the
+baseline a user might write: scipy ``least_squares`` with a
 finite-difference Jacobian over ``solve_ivp`` (BDF) with a numpy right-hand side of the same
 equations. Prints wall time, process CPU time (``time.process_time``, all threads: steadier than
 wall time on a shared machine), iterations and the ratios. The trf fit runs three times: with the
@@ -73,7 +75,7 @@ def shockid_case(loops, start, method: str, settings: SolverSettings | None = No
     settings = settings or SolverSettings(**FIT_TOLERANCES)
     problem = FitProblem(loops, initial=start, free=FREE, settings=settings)
     t0 = time.perf_counter()
-    fit(FitProblem(loops[:1], initial=start, free=FREE, settings=settings), max_iterations=1)  # build the integrators
+    fit(FitProblem(loops[:1], initial=start, free=FREE, settings=settings), max_iterations=1, method=method)  # build
     build = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     result = fit(problem, method=method)
@@ -162,7 +164,8 @@ def main() -> None:
     start = start_point(t)
     cases = [shockid_case(loops, start, "trf"),
              shockid_case(loops, start, "trf", SolverSettings(**FIT_TOLERANCES, jit=False), " interpreted"),
-             one_thread(lambda: shockid_case(loops, start, "trf", label=" one thread"))]
+             one_thread(lambda: shockid_case(loops, start, "trf", label=" one thread")),
+             shockid_case(loops, start, "periodic")]
     if not args.skip_ipopt:
         cases.append(shockid_case(loops, start, "ipopt"))
     if not args.skip_baseline:
@@ -171,15 +174,16 @@ def main() -> None:
     for case in cases:
         case["time_ratio_to_trf"] = case["wall_time_s"] / reference
         case["cpu_ratio_to_trf"] = case["cpu_time_s"] / cpu_reference
+    default = cases[3]["wall_time_s"]  # the periodic method, fit()'s default
     summary = {"tests": len(loops), "free": list(FREE), "cases": cases,
                "goal": {"seconds": GOAL_SECONDS, "speedup_vs_baseline": GOAL_SPEEDUP},
-               "goal_met_seconds": reference <= GOAL_SECONDS}
+               "goal_met_seconds": default <= GOAL_SECONDS}
     if args.accuracy:
         tight = shockid_case(loops, start, "trf", SolverSettings(rtol=1e-10, atol=1e-12), " rtol 1e-10")
         summary["tight_reference"] = tight
         summary["estimate_difference_in_standard_errors"] = estimate_differences(cases[0], tight)
     if not args.skip_baseline:
-        summary["speedup_vs_baseline"] = cases[-1]["wall_time_s"] / reference
+        summary["speedup_vs_baseline"] = cases[-1]["wall_time_s"] / default
         summary["goal_met_speedup"] = summary["speedup_vs_baseline"] >= GOAL_SPEEDUP
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -193,13 +197,14 @@ def main() -> None:
               f"{'converged' if case['converged'] else 'NOT converged'}")
     print(f"threads per test: {thread_count()} (SHOCKID_THREADS); the one-thread trf takes "
           f"{cases[2]['wall_time_s'] / cases[0]['wall_time_s']:.2f} x the wall time of the threaded one")
-    print(f"trf build (integrators, compilation on a cache miss) {cases[0]['build_s']:.2f} s; "
-          f"goal: at most {GOAL_SECONDS:g} s wall: {'met' if summary['goal_met_seconds'] else 'not met'}")
+    print(f"trf build (integrators, compilation on a cache miss) {cases[0]['build_s']:.2f} s; the default "
+          f"(periodic) {default:.2f} s, goal: at most {GOAL_SECONDS:g} s wall: "
+          f"{'met' if summary['goal_met_seconds'] else 'not met'}")
     if args.accuracy:
         worst = max(summary["estimate_difference_in_standard_errors"].values())
         print(f"default-settings estimates vs a fit at rtol 1e-10: at most {worst:.2e} standard errors apart")
     if "speedup_vs_baseline" in summary:
-        print(f"shockid trf is {summary['speedup_vs_baseline']:.0f} x faster than the baseline "
+        print(f"shockid (periodic, the default) is {summary['speedup_vs_baseline']:.0f} x faster than the baseline "
               f"(goal {GOAL_SPEEDUP:.0f} x)")
 
 

@@ -109,3 +109,16 @@ def test_periodic_is_a_fit_method_on_the_command_line(capsys):
     assert main(["fit", "nothing.csv", "--method", "periodic"]) == 2
     error = capsys.readouterr().err
     assert "nothing.csv" in error and "invalid choice" not in error
+
+
+def test_the_default_method_is_periodic_except_with_a_thermal_state():
+    """A lumped temperature drifts from cycle to cycle: its loop is not periodic, so trf fits it."""
+    from dataclasses import replace
+
+    from shockid.dampers.components import ThermalMass
+    from shockid.fitting.problem import default_method
+
+    truth, problem = _problem()
+    assert default_method(problem) == "periodic"
+    warming = replace(truth, thermal_mass=ThermalMass())
+    assert default_method(FitProblem(problem.loops, initial=warming, free=FREE)) == "trf"

@@ -159,7 +159,9 @@ def test_identifiable_combinations_name_the_flow_through_parallel_bleeds(truth):
     loops = _loops(truth, tests=((0.005, 1.0), (0.005, 2.0)), offset=0.0)
     free = ("cd", "rebound_valve.bleed_area", "bypass_valve.bleed_area")
     start = with_values(truth, {"cd": 0.75, "rebound_valve.bleed_area": 2.7e-7})
-    combinations = identifiable_combinations(fit(FitProblem(loops, initial=start, free=free)))
+    # where along the undetermined direction a fit stops depends on the solver's path, and with it
+    # the rounded exponents of that direction (A_r dA_b = A_b dA_r): trf's path from this start
+    combinations = identifiable_combinations(fit(FitProblem(loops, initial=start, free=free), method="trf"))
     worst = combinations[-1]
     assert not worst["identifiable"]
     assert worst["exponents"] == {"rebound_valve.bleed_area": 1.0, "bypass_valve.bleed_area": -1.0} or \

@@ -70,11 +70,11 @@ def register(sub) -> None:
                         "(repeatable; overrides the plan's [prior]): a MAP fit")
     p.add_argument("--init", metavar="FILE.toml", help="starting parameter set (default: the plan's init, else "
                                                        "the bundled damper of its topology)")
-    p.add_argument("--method", choices=("trf", "ipopt", "nlp", "periodic"), default="trf",
-                   help="trf: trust-region least squares on CVODES loops from rest (default); ipopt: IPOPT with "
-                        "Gauss-Newton Hessian; nlp: the periodic collocation NLP in IPOPT (states and parameters, "
-                        "constraints); periodic: the same periodic loops solved by Newton per test, trf on the "
-                        "parameters")
+    p.add_argument("--method", choices=("periodic", "trf", "ipopt", "nlp"), default=None,
+                   help="periodic (default): each test's periodic collocation loop solved by Newton, trust-region "
+                        "least squares on the parameters (trf is the default for a model with a thermal state); "
+                        "trf: the same least squares on CVODES loops from rest; ipopt: IPOPT with Gauss-Newton "
+                        "Hessian; nlp: the periodic collocation NLP in IPOPT (states and parameters, constraints)")
     p.add_argument("--no-cavitation", action="store_true",
                    help="nlp only: keep every chamber pressure above the oil's vapour pressure at every sample "
                         "(a binding constraint is reported)")
@@ -217,7 +217,7 @@ def run_fit(args: argparse.Namespace) -> int:
     from shockid.core.params import parse_assignments, with_values
     from shockid.fitting.free import FORCE_OFFSET
     from shockid.fitting.model_file import IdentifiedModel
-    from shockid.fitting.problem import FitProblem, fit
+    from shockid.fitting.problem import FitProblem, default_method, fit
     from shockid.fitting.report import write_report
 
     if args.no_cavitation and args.method != "nlp":
@@ -246,6 +246,7 @@ def run_fit(args: argparse.Namespace) -> int:
     priors.update(parse_priors(args.prior, initial))
     problem = FitProblem(tests.loops, initial=initial, free=free, fixed=fixed, per_test=per_test,
                          conditions=conditions, priors={n: (p.value, p.sd) for n, p in priors.items()})
+    args.method = args.method or default_method(problem)
     if not args.json:
         sys.stderr.write(f"fitting {problem.theta_size} variables ({', '.join(free)}) to {len(tests.loops)} tests "
                          f"({args.method}{', MAP with priors' if priors else ''}"

@@ -102,7 +102,7 @@ class PeriodicTranscription:
         self._rig, self.model = rig, rig.model
         self.nz = rig.z.shape[0]
         self.steps_per_cycle, self.degree = steps_per_cycle, degree
-        self.collocation = _collocation_function(rig, degree)
+        self.collocation = collocation_function(rig, degree)
         self.outputs_map = _OutputsMaps(rig)
         self.theta = ca.MX.sym("theta", problem.theta_size)
         self.layout = theta_layout(problem)
@@ -269,8 +269,11 @@ def loop_mesh(problem, test: int, steps_per_cycle: int):
     rig = symbolic_rig(*problem.structure)
     grid = problem.discard_cycles + phase[0] + np.arange(MONITOR_POINTS + 1) / MONITOR_POINTS
     p = problem.bases[test]
-    states = np.asarray(call_quietly(sine_states_integrator(problem.structure, tuple(grid), problem.settings),
-                                     rig.initial(p), np.concatenate([p, [loop.amplitude, loop.frequency]])))
+    try:
+        states = np.asarray(call_quietly(sine_states_integrator(problem.structure, tuple(grid), problem.settings),
+                                         rig.initial(p), np.concatenate([p, [loop.amplitude, loop.frequency]])))
+    except RuntimeError:  # the start cannot be simulated: equal steps (the fit's evaluations report the failure)
+        return adaptive_mesh(phase, steps_per_cycle, np.ones(MONITOR_POINTS))
     curvature = np.max(np.abs(np.diff(states, n=2, axis=1)), axis=0) * MONITOR_POINTS ** 2
     return adaptive_mesh(phase, steps_per_cycle, np.concatenate([[curvature[0]], curvature]))
 
@@ -298,7 +301,7 @@ def adaptive_mesh(phase: np.ndarray, steps_per_cycle: int, curvature: np.ndarray
     return starts, step_lengths, first_steps
 
 
-def _collocation_function(rig, degree: int) -> ca.Function:
+def collocation_function(rig, degree: int) -> ca.Function:
     """Radau IIA collocation equations of one step in normalised time, the stroke exact:
     ``(y0, Y, p, A, f, t0, h) -> [y0 Y] C - h ydot(Y)`` (``y`` are the scaled states less the stroke)."""
     points = ca.collocation_points(degree, "radau")

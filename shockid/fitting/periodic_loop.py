@@ -150,7 +150,7 @@ class CollocationKernels:
     assembly of a test's ``g``, ``G_z``, ``G_p`` and its forces from them."""
 
     def __init__(self, structure, transforms, degree: int, mass_row: int, mass_scale: float, jit: bool):
-        from shockid.fitting.periodic import _collocation_function
+        from shockid.fitting.periodic import collocation_function
 
         rig = symbolic_rig(*structure)
         self.rig, self.structure, self.transforms, self.degree = rig, structure, transforms, degree
@@ -160,7 +160,7 @@ class CollocationKernels:
         p_selected = rig.p[self.selected] if self.selected else ca.SX(0, 1)
         y0, Y = ca.SX.sym("y0", ny), ca.SX.sym("Y", ny, degree)
         amplitude, frequency, t0, h = (ca.SX.sym(n) for n in ("amplitude", "frequency", "t0", "h"))
-        equations = ca.vec(_collocation_function(rig, degree)(y0, Y, rig.p, amplitude, frequency, t0, h))
+        equations = ca.vec(collocation_function(rig, degree)(y0, Y, rig.p, amplitude, frequency, t0, h))
         local = ca.densify(ca.jacobian(equations, ca.vec(Y)))
         # A^-1 [B, I] per step (A = d eq / d Y, B = d eq / d y0), by CasADi's symbolic QR, in the compiled kernel
         solved = ca.solve(local, ca.horzcat(ca.densify(ca.jacobian(equations, y0)), ca.SX.eye(ny * degree)))
@@ -200,11 +200,11 @@ class CollocationKernels:
         return {"size": ny + ny * degree * steps, "closing": closing, "steps": steps, "ny": ny, "block": ny * degree,
                 "last": ny + ((steps - 1) * degree + degree - 1) * ny,
                 "samples": _start_columns(np.asarray(sample_steps), ny, degree),
-                "step": _MappedCall(self.step.map(f"steps_{steps}", "serial", steps, [2, 3, 4], [])),
-                "step_parameters": _MappedCall(self.step_parameters.map(f"step_parameters_{steps}", "serial", steps,
-                                                                        [2, 3, 4], [])),
-                "oil": _MappedCall(self.oil),
-                "node": _MappedCall(self.node.map(f"nodes_{samples}", "serial", samples, [2], []))}
+                "step": _MappedCall(_own(self.step).map(f"steps_{steps}", "serial", steps, [2, 3, 4], [])),
+                "step_parameters": _MappedCall(_own(self.step_parameters).map(f"step_parameters_{steps}", "serial",
+                                                                              steps, [2, 3, 4], [])),
+                "oil": _MappedCall(_own(self.oil)),
+                "node": _MappedCall(_own(self.node).map(f"nodes_{samples}", "serial", samples, [2], []))}
 
     def linearise(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
         """``g`` and ``G_z`` (a :class:`PeriodicJacobian`, not yet factorised) at the states ``z``."""
@@ -256,6 +256,12 @@ class CollocationKernels:
         integrator = sine_states_integrator(self.structure, tuple(grid), settings)
         states = np.asarray(call_quietly(integrator, self.rig.initial(p), np.concatenate([p, [amplitude, frequency]])))
         return states.ravel(order="F")
+
+
+def _own(function: ca.Function) -> ca.Function:
+    """An independent copy of ``function`` (serialised and read back): a map evaluates its inner
+    function in that function's first memory slot, which tests on parallel threads must not share."""
+    return ca.Function.deserialize(function.serialize())
 
 
 class _MappedCall:

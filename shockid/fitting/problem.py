@@ -6,9 +6,10 @@ weighted sum of squared NRMSEs. The model runs single shooting from rest at mid-
 start-up cycle discarded; the Jacobian comes from forward sensitivities (:mod:`fit_sensitivity`).
 
 Solvers: ``"trf"`` (scipy's trust-region reflective least squares, Levenberg-Marquardt-like,
-with bounds) and ``"ipopt"`` (IPOPT with the Gauss-Newton Hessian ``J^T J``); ``"periodic"`` is
-trf on the periodic collocation loops of :mod:`shockid.fitting.periodic_loop` instead of the
-simulations from rest, and ``"nlp"`` the full-space NLP of :mod:`shockid.fitting.periodic`. An
+with bounds) and ``"ipopt"`` (IPOPT with the Gauss-Newton Hessian ``J^T J``); ``"periodic"`` (the
+default, :func:`default_method`) is trf on the periodic collocation loops of
+:mod:`shockid.fitting.periodic_loop` instead of the simulations from rest, and ``"nlp"`` the
+full-space NLP of :mod:`shockid.fitting.periodic`. An
 integrator (or Newton) failure at a trial point is counted and answered with a finite penalty residual.
 
 Known conditions per test (``conditions``: the gas charge, clicker settings or temperature of each
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -87,12 +89,16 @@ class FitProblem:
                 raise InputError(f"{loop.name}: {err}") from None
             self.test_starts.append(test_start)
             self.bases.append(np.array(list(test_flat.values())))
-        transforms = tuple(f.transform() for f in self.damper_free)
         self._grids = [loop.model_grid() for loop in self.loops]
-        self._models = [loop_sensitivity(self.structure, transforms, grid, self.discard_cycles,
-                                         self.settings) for grid, _ in self._grids]
         self._layout = self._theta_layout()
         self.prior_terms, self.unused_priors = self._prior_terms()
+
+    @cached_property
+    def _models(self) -> list:
+        """The single-shooting sensitivity integrators, one per test (built, and compiled, on first use)."""
+        transforms = tuple(f.transform() for f in self.damper_free)
+        return [loop_sensitivity(self.structure, transforms, grid, self.discard_cycles, self.settings)
+                for grid, _ in self._grids]
 
     def _theta_layout(self) -> np.ndarray:
         """Index into the global theta of each (test, free parameter): shared ones once, per-test ones per test."""
@@ -349,7 +355,15 @@ def _strictly_inside(theta, lower, upper, margin: float = 1e-3):
     return np.clip(theta, lower + step, upper - step)
 
 
-def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = None, multistart: int = 0,
+def default_method(problem: FitProblem) -> str:
+    """``"periodic"``, or ``"trf"`` where the model has a thermal state (its temperature drifts
+    from cycle to cycle, so the loop is not periodic)."""
+    from shockid.simulation.symbolic import symbolic_rig
+
+    return "trf" if symbolic_rig(*problem.structure).model.thermal_state else "periodic"
+
+
+def fit(problem: FitProblem, method: str | None = None, theta0: np.ndarray | None = None, multistart: int = 0,
         seed: int = 0, max_iterations: int = 100, progress=None, no_cavitation: bool = False):
     """Fit ``problem`` by least squares (see the module docstring). ``multistart`` extra starts are
     drawn (seeded) within +-0.3 of the start in the scaled variables (+-30 % in log space);
@@ -358,6 +372,7 @@ def fit(problem: FitProblem, method: str = "trf", theta0: np.ndarray | None = No
     ``no_cavitation`` (``"nlp"`` only) keeps the chamber pressures above the vapour pressure."""
     from shockid.fitting.result import FitResult
 
+    method = default_method(problem) if method is None else method
     if method not in SOLVERS:
         raise InputError(f"unknown fit method '{method}' (choose {' or '.join(SOLVERS)})")
     if multistart < 0:
