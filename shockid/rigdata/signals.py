@@ -76,11 +76,25 @@ def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
 
 def _linear_sine_rss(elapsed: np.ndarray, x: np.ndarray, frequency: float) -> float:
     """Residual sum of squares of the least-squares sine of ``frequency`` through ``x`` at ``elapsed``
-    times since ``t0`` [s] (SVD; the refinement's objective)."""
+    times since ``t0`` [s] (the refinement's objective)."""
     phase = (2 * np.pi * frequency) * elapsed
-    basis = np.column_stack([np.sin(phase), np.cos(phase), np.ones_like(phase)])
-    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-    return float(np.sum((x - basis @ coef) ** 2))
+    return _sine_least_squares(np.sin(phase), np.cos(phase), x)[3]
+
+
+def _sine_least_squares(sin: np.ndarray, cos: np.ndarray, x: np.ndarray) -> tuple[float, float, float, float]:
+    """``(a, b, offset, rss)`` of ``x ~ a sin + b cos + offset`` by the 3 x 3 normal equations (the
+    basis is nearly orthogonal over whole cycles, so as accurate as an SVD, and an order of magnitude
+    cheaper) with the residual summed explicitly; ``sin`` and ``cos`` are overwritten."""
+    dot = lambda u, v: np.einsum("i,i", u, v)  # noqa: E731 (no BLAS threads for one pass)
+    ss, sc, cc, s1, c1 = dot(sin, sin), dot(sin, cos), dot(cos, cos), sin.sum(), cos.sum()
+    gram = np.array([[ss, sc, s1], [sc, cc, c1], [s1, c1, float(x.size)]])
+    a, b, offset = np.linalg.solve(gram, np.array([dot(sin, x), dot(cos, x), x.sum()]))
+    sin *= a
+    cos *= b
+    sin += cos
+    sin += offset
+    np.subtract(x, sin, out=sin)
+    return float(a), float(b), float(offset), float(dot(sin, sin))
 
 
 def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> float:
@@ -100,22 +114,13 @@ def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -
 def linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) -> SineFit:
     """Least-squares amplitude, phase and offset of a sine of fixed ``frequency`` through every sample.
 
-    Solved by the 3 x 3 normal equations of the basis ``sin, cos, 1`` (nearly orthogonal over
-    whole cycles, so as accurate as an SVD), without building an ``n x 3`` matrix."""
+    Solved by the 3 x 3 normal equations of the basis ``sin, cos, 1`` (:func:`_sine_least_squares`),
+    without building an ``n x 3`` matrix."""
     phase = (2 * np.pi * frequency) * (time - t0)
     sin, cos = np.sin(phase), np.cos(phase)
     del phase
-    dot = lambda u, v: np.einsum("i,i", u, v)  # noqa: E731 (no BLAS threads for one pass)
-    ss, sc, cc, s1, c1 = dot(sin, sin), dot(sin, cos), dot(cos, cos), sin.sum(), cos.sum()
-    gram = np.array([[ss, sc, s1], [sc, cc, c1], [s1, c1, float(time.size)]])
-    a, b, offset = np.linalg.solve(gram, np.array([dot(sin, x), dot(cos, x), x.sum()]))
-    sin *= a
-    cos *= b
-    sin += cos
-    del cos
-    sin += offset
-    np.subtract(x, sin, out=sin)
-    rss = float(dot(sin, sin))
+    a, b, offset, rss = _sine_least_squares(sin, cos, x)
+    del sin, cos
     amplitude = float(np.hypot(a, b))
     residual = float(np.sqrt(rss / x.size) / amplitude) if amplitude > 0 else float("inf")
     return SineFit(frequency, amplitude, float(np.arctan2(b, a)), float(offset), t0, residual)
