@@ -32,20 +32,29 @@ case                        before (IPOPT inertia)  after
 13 reference tests, trf     14 it, 25 s CPU / 12 s wall
 ==========================  =====================  ==============================================
 
-``periodic`` (the reduced-space form: Newton per test on the same collocation equations, trf on
-the parameters; :mod:`shockid.fitting.periodic_loop`), measured in one later run on the nearly idle
-machine: 4 tests x 5 parameters 11 it, 2.2 s wall (trf 2.8 s, nlp 8.3 s), estimates within 0.01
-trf standard errors (identical to nlp's to 1e-8); 13 reference tests 12 it, 10.7 s wall (trf 13.4
-s), up to 0.86 trf standard errors away (the discretisation bias nlp shares). Its kernels compile
-once per model structure and free set (~1 s), not per data set.
+``periodic`` (the reduced-space form, fit()'s default: Newton per test on the same collocation
+equations, trf on the parameters; :mod:`shockid.fitting.periodic_loop`). After it, the oil-mass
+row was corrected (it used stroke 0 instead of the stroke at ``phi_0``) and the mesh placed by
+curvature, which moved every periodic estimate; one run of ``--reference --starts 20`` on the
+nearly idle machine then gave:
+
+==========================  ==================  =================  ==========================
+case                        periodic            trf                nlp
+==========================  ==================  =================  ==========================
+4 tests x 5 parameters      11 it, 1.4 s wall   9 it, 2.7 s        29 it, 12.8 s (jit 7.4 s)
+13 reference tests          12 it, 5.3 s        14 it, 13.4 s      13 it, 42 s (jit 39 s)
+estimates vs trf            0.0005 / 0.007 SE   --                 as periodic
+20 random starts            20 of 20, 82 s      20 of 20, 78 s     20 of 20, 297 s
+==========================  ==================  =================  ==========================
+
+The older figures below are from before those two changes.
 
 Same optimum: 4 tests within 0.01 trf standard errors (stderr within 0.05 %); the 13 reference
-tests within 0.86 (the collocation's discretisation bias at 512 steps per cycle; stderr 0.3 %).
+tests within 0.86 (the stroke-0 mass row and equal steps, both since fixed; stderr 0.3 %).
 20 random starts (x1/3 to x3): trf and nlp both reach their best optimum (estimates within 0.1
 standard errors) from 20 of 20 starts (1e-6 of the best cost: 7 and 1 of 20, the CVODES scatter);
 trf 100 s wall / 163 s CPU, nlp (interpreted, one NLP built per start) 357 s wall / 341 s CPU.
-The goal of issue 11 is not reached: the NLP is 2 times slower than trf on 4 tests (wall) and 4
-times on 13. On 13 tests (94699 variables) most of IPOPT's own time was MUMPS's analysis (once
+The full-space NLP was 2 times slower than trf on 4 tests (wall) and 4 times on 13. On 13 tests (94699 variables) most of IPOPT's own time was MUMPS's analysis (once
 per solve: 25.7 s with the automatic METIS ordering); with AMD (now the default) 8.8 s, and the
 whole nlp fit measured 53 s CPU again (IPOPT 20 s, functions 20 s on a more loaded machine), so the
 13-test figures above are still the ones to beat. Usage::
