@@ -111,14 +111,17 @@ def test_periodic_is_a_fit_method_on_the_command_line(capsys):
     assert "nothing.csv" in error and "invalid choice" not in error
 
 
-def test_the_default_method_is_periodic_except_with_a_thermal_state():
-    """A lumped temperature drifts from cycle to cycle: its loop is not periodic, so trf fits it."""
+def test_the_default_method_is_periodic_except_with_a_thermal_state_or_dense_phases():
+    """A lumped temperature drifts from cycle to cycle: its loop is not periodic, so trf fits it;
+    so it does a test sampled at more distinct phases than the periodic loop's steps."""
     from dataclasses import replace
 
     from shockid.dampers.components import ThermalMass
-    from shockid.fitting.problem import default_method
+    from shockid.fitting.problem import DENSE_PHASES, default_method
 
     truth, problem = _problem()
     assert default_method(problem) == "periodic"
     warming = replace(truth, thermal_mass=ThermalMass())
     assert default_method(FitProblem(problem.loops, initial=warming, free=FREE)) == "trf"
+    dense = _cvodes_loops(truth, points=DENSE_PHASES + 100)[:1]  # a step per sample interval: CVODES is cheaper
+    assert default_method(FitProblem(dense, initial=truth, free=FREE)) == "trf"

@@ -72,7 +72,8 @@ def register(sub) -> None:
                                                        "the bundled damper of its topology)")
     p.add_argument("--method", choices=("periodic", "trf", "ipopt", "nlp"), default=None,
                    help="periodic (default): each test's periodic collocation loop solved by Newton, trust-region "
-                        "least squares on the parameters (trf is the default for a model with a thermal state); "
+                        "least squares on the parameters (trf is the default for a model with a thermal state or "
+                        "a test with over 1024 distinct sample phases); "
                         "trf: the same least squares on CVODES loops from rest; ipopt: IPOPT with Gauss-Newton "
                         "Hessian; nlp: the periodic collocation NLP in IPOPT (states and parameters, constraints)")
     p.add_argument("--no-cavitation", action="store_true",
