@@ -8,13 +8,13 @@ collocation on the test's mesh, periodicity, the oil mass fixed at its rest valu
 scipy's trust-region least squares works on the parameters alone, as in single shooting, and sees
 the exact periodic steady state of the discretised model instead of a simulation from rest.
 
-Per evaluation: the collocation residuals and their Jacobian come from three small SX functions
-(one collocation step, the outputs at a node, the oil-mass row), compiled once per model structure
-and free set (not per data set: the mesh and the stroke enter as inputs) and mapped over the
-steps; the sparse Jacobian ``G_z`` is assembled by index and factorised by SuperLU (scipy).
-Newton starts from the last solution moved by its parameter sensitivity (``z + dz/dtheta
-dtheta``), so a trust-region step costs two or three factorisations; the first evaluation starts
-from one CVODES simulation from rest (``discard_cycles`` dropped), as the full-space NLP does.
+Per evaluation: the collocation residuals come from small SX functions (one collocation step with
+its local solve ``A^-1 [B, I]``, the step's parameter derivatives, the force at a node, the
+oil-mass row), compiled once per model structure and free set (not per data set: the mesh and the
+stroke enter as inputs) and mapped over the steps; :class:`PeriodicJacobian` solves ``G_z`` by its
+step structure. Newton starts from the last solution moved by its parameter sensitivity (``z +
+dz/dtheta dtheta``), so a trust-region step costs two to four iterations; the first evaluation
+starts from one CVODES simulation from rest (``discard_cycles`` dropped), as the full-space NLP does.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from shockid.simulation.compiled import compiled_functions
 from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
 
-NEWTON_TOLERANCE = 1e-8  # largest Newton step [scaled state] at which the loop counts as solved
+NEWTON_TOLERANCE = 1e-8  # estimated error [scaled state] left after a Newton step that ends the solve
 NEWTON_ITERATIONS = 15  # per start (the predicted one, then a fresh CVODES one)
 
 
@@ -45,13 +45,12 @@ class PeriodicLoopModel:
         self.starts, self.lengths, self.sample_steps = mesh
         self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.phase.size)
         self.last = None  # (theta, z, dz/dtheta) of the last solution
-        self.newton_iterations = 0
 
     def evaluate(self, theta, base, amplitude: float, frequency: float):
         theta = np.asarray(theta, dtype=float)
         p, dp = self.kernels.parameters(base, theta)
         starts = []
-        if self.last is not None and self.last[1].size:
+        if self.last is not None:
             previous, z, sensitivity = self.last
             starts.append(z + sensitivity @ (theta - previous))
         starts.append(None)
@@ -69,7 +68,6 @@ class PeriodicLoopModel:
     def _newton(self, z, p, dp, amplitude, frequency):
         previous = None
         for _ in range(NEWTON_ITERATIONS):
-            self.newton_iterations += 1
             g, g_z = self.kernels.linearise(self.pattern, z, p, amplitude, frequency, self.starts, self.lengths,
                                             self.phase)
             if not (np.all(np.isfinite(g)) and g_z.finite()):
@@ -266,7 +264,7 @@ def _own(function: ca.Function) -> ca.Function:
 
 class _MappedCall:
     """A CasADi function called through its buffer (numpy in, numpy out, no DM conversion):
-    ``call(*inputs)`` returns fresh copies of its outputs as flat column-major arrays."""
+    calling it with the inputs returns copies of its outputs as flat column-major arrays."""
 
     def __init__(self, function: ca.Function):
         self.function = function
