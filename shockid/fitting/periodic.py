@@ -3,7 +3,8 @@
 Each test's cycle, from its first sample phase ``phi_0`` to ``phi_0 + 1``, is cut into steps at
 its sample phases (the loop's model grid), each sample interval subdivided into equal steps, about
 ``steps_per_cycle`` in all, spread by the curvature of the states of one CVODES simulation at the
-start parameters (:func:`adaptive_mesh`: where the valves switch and the stroke reverses). On every step, Radau IIA collocation (``DEGREE`` points, the
+start parameters (:func:`adaptive_mesh`: where the valves switch and the stroke reverses). On
+every step, Radau IIA collocation (``DEGREE`` points, the
 last at the step's end) in normalised time, the rates divided by the frequency as in
 :meth:`SymbolicRig.sine_integrator`; the collocation states are decision variables, so the force at
 every sample is an algebraic output of a state (no interpolation, no second integration).
@@ -14,7 +15,8 @@ Constraints, per test:
 - the stroke is not a variable: ``x = A sin(2 pi tau)`` exactly at every point;
 - periodicity: the end of the last step equals the state at ``phi_0``, except for one row: with
   periodicity alone the oil mass (the pressure level) is free, so the oil mass at ``phi_0`` (at
-  the stroke there: the rod's volume moves it) equals its value in the rest state at mid-stroke, replacing the periodicity row of the state that moves
+  the stroke there: the rod's volume moves it) equals its value in the rest state at mid-stroke,
+  replacing the periodicity row of the state that moves
   the mass most (the equations conserve the mass, so that row follows to discretisation accuracy);
 - optional: chamber pressures (``model.pressures``) above the vapour pressure at every sample
   (``no_cavitation``), valve lifts (outputs ``*_lift``) below ``max_lift``, and ``clamp_radius <
