@@ -33,14 +33,15 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
     theta = np.array([0.1, -0.2])
     w = transcription.initial_guess(theta)
     w[theta.size:] += 1e-3 * np.random.default_rng(1).standard_normal(w.size - theta.size)  # states only
-    g_nlp = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w)).ravel()
+    constraints = ca.Function("g", [transcription.w], [transcription.g])
+    g_nlp = np.asarray(constraints(w)).ravel()
     G_nlp = ca.Function("G", [transcription.w], [ca.jacobian(transcription.g, transcription.w)])(w).sparse()
     first, row = theta.size, 0
     for i, (model, loop) in enumerate(zip(models, problem.loops)):
         p, _ = model.kernels.parameters(problem.bases[i], theta)
         z = w[first:first + model.pattern["size"]]
         g, g_z = model.kernels.linearise(model.pattern, z, p, loop.amplitude, loop.frequency,
-                                            model.starts, model.lengths, model.phase)
+                                         model.starts, model.lengths, model.phase)
         rows = slice(row, row + z.size)  # the tests' meshes differ: each is placed by its own loop
         assert np.max(np.abs(g - g_nlp[rows])) <= 1e-12 * np.max(np.abs(g_nlp[rows]))
         g_z.factor()
@@ -50,7 +51,7 @@ def test_newtons_loop_solves_the_nlps_collocation_equations_and_its_jacobian_is_
         model.evaluate(theta, problem.bases[i], loop.amplitude, loop.frequency)
         w_solved = w.copy()
         w_solved[first:first + z.size] = model.last[1]
-        g_solved = np.asarray(ca.Function("g", [transcription.w], [transcription.g])(w_solved)).ravel()
+        g_solved = np.asarray(constraints(w_solved)).ravel()
         assert np.max(np.abs(g_solved[rows])) < 1e-10  # scaled states: Newton converges quadratically
         first, row = first + z.size, row + z.size
 
