@@ -95,7 +95,33 @@ def validate_ranges(tree: Any, prefix: str = "") -> None:
                 raise ParameterError(f"{name} = {item:g} {unit} is outside its range [{lo:g}, {hi:g}] {unit}")
 
 
-def _set_path(tree: Any, parts: list[str], value: Any) -> Any:
+def with_values(tree: Any, values: dict[str, Any]) -> Any:
+    """A copy of ``tree`` with the dotted-path ``values`` changed (and the result validated).
+
+    Every group is rebuilt (and validated) once for all its changes; if that fails, the values are
+    set one by one, so that the error names the value that made the set invalid."""
+    try:
+        changes: dict[str, Any] = {}
+        for name, value in values.items():
+            _plan_path(tree, name.split("."), value, changes)
+        return _apply_changes(tree, changes)
+    except ParameterError:
+        pass
+    for name, value in values.items():
+        try:
+            changes = {}
+            _plan_path(tree, name.split("."), value, changes)
+            tree = _apply_changes(tree, changes)
+        except ParameterError as err:
+            if str(err).startswith(name):
+                raise
+            raise ParameterError(f"{name}: {err}") from None
+    return tree
+
+
+def _plan_path(tree: Any, parts: list[str], value: Any, changes: dict) -> None:
+    """Record ``value`` at ``parts`` in the nested ``changes`` (groups: dicts; tuple entries: ``{index:
+    value}`` under the tuple's name) after checking that the path exists in ``tree``."""
     head, rest = parts[0], parts[1:]
     index = None
     if head.endswith("]") and "[" in head:
@@ -108,28 +134,39 @@ def _set_path(tree: Any, parts: list[str], value: Any) -> Any:
     if rest:
         if current is None or not _is_group(current):
             raise ParameterError(f"'{head}' is not a parameter group")
-        new = _set_path(current, rest, value)
+        _plan_path(current, rest, value, changes.setdefault(head, {}))
     elif index is not None:
-        items = list(current)
-        if not 0 <= index < len(items):
-            raise ParameterError(f"{head}[{index}]: index out of range (it holds {len(items)} values)")
-        items[index] = float(value)
-        new = tuple(items)
+        if not 0 <= index < len(current):
+            raise ParameterError(f"{head}[{index}]: index out of range (it holds {len(current)} values)")
+        entries = changes.get(head)
+        if not isinstance(entries, _Entries):
+            entries = changes[head] = _Entries(current if entries is None else entries)
+        entries.set(index, value)
     else:
-        new = tuple(float(v) for v in value) if isinstance(current, tuple) else value
-    return dataclasses.replace(tree, **{head: new})
+        changes[head] = tuple(float(v) for v in value) if isinstance(current, tuple) else value
 
 
-def with_values(tree: Any, values: dict[str, Any]) -> Any:
-    """A copy of ``tree`` with the dotted-path ``values`` changed (and the result validated)."""
-    for name, value in values.items():
-        try:
-            tree = _set_path(tree, name.split("."), value)
-        except ParameterError as err:
-            if str(err).startswith(name):
-                raise
-            raise ParameterError(f"{name}: {err}") from None
-    return tree
+class _Entries:
+    """A tuple's changed entries (by index) over its current values."""
+
+    def __init__(self, current):
+        self.items = [float(v) for v in current]
+
+    def set(self, index: int, value) -> None:
+        self.items[index] = float(value)
+
+
+def _apply_changes(tree: Any, changes: dict) -> Any:
+    """``tree`` with the planned ``changes`` (:func:`_plan_path`), each group rebuilt once."""
+    new = {}
+    for head, change in changes.items():
+        if isinstance(change, dict):
+            new[head] = _apply_changes(getattr(tree, head), change)
+        elif isinstance(change, _Entries):
+            new[head] = tuple(change.items)
+        else:
+            new[head] = change
+    return dataclasses.replace(tree, **new)
 
 
 def to_dict(tree: Any) -> dict[str, Any]:

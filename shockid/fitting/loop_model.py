@@ -18,7 +18,7 @@ from shockid.core.errors import IntegratorError
 from shockid.core.params import flatten
 from shockid.fitting.free import apply_free
 from shockid.fitting.loops import SineLoop
-from shockid.simulation.compiled import build_integrator
+from shockid.simulation.compiled import IntegratorFactory
 from shockid.simulation.parallel import parallel_map
 from shockid.simulation.rig import DamperRig
 from shockid.simulation.settings import SolverSettings, call_quietly, failure_reason
@@ -34,6 +34,33 @@ class LoopSensitivity:
 
     def __init__(self, structure: tuple, transforms: tuple[tuple, ...], phases: tuple[float, ...],
                  discard_cycles: int, settings: SolverSettings):
+        equations = loop_equations(structure, transforms, settings)
+        self.constants, self.initial, self.output = equations.constants, equations.initial, equations.output
+        self.integrator = equations.integrators(0.0, [0.0, *(discard_cycles + np.asarray(phases))])
+        self.phases, self.n = np.asarray(phases), len(transforms)
+        self.evaluate = self._build_evaluate()
+
+    def _build_evaluate(self) -> ca.Function:
+        n, points = self.n, self.phases.size
+        theta, base = ca.MX.sym("theta", n), ca.MX.sym("base", self.initial.size1_in(1))
+        amplitude, frequency = ca.MX.sym("amplitude"), ca.MX.sym("frequency")
+        inputs = ca.vertcat(theta, base, amplitude, frequency)
+        sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(inputs, self.constants(inputs)))
+        states = sol["xf"][:, 1:]
+        phase = ca.DM(self.phases).T
+        velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * phase)
+        force, dforce = self.output.map(points)(states, velocity, theta, base)
+        jac = ca.reshape(dforce, n, points).T if n else ca.MX(points, 0)
+        return ca.Function("loop_eval", [theta, base, amplitude, frequency], [force.T, jac],
+                           ["theta", "base", "amplitude", "frequency"], ["force", "jacobian"])
+
+
+class LoopEquations:
+    """The sine test's states and their sensitivities to the free parameters (``transforms``) as a DAE
+    in normalised time, with the functions of its constants, start and force: what
+    :class:`LoopSensitivity` needs apart from its phase grid, built once per structure and free set."""
+
+    def __init__(self, structure: tuple, transforms: tuple[tuple, ...], settings: SolverSettings):
         rig = symbolic_rig(*structure)
         names = structure[1]
         n = len(transforms)
@@ -50,31 +77,19 @@ class LoopSensitivity:
         rates, constants, definitions = ca.extract_parametric(ca.cse(ca.vertcat(ode, ca.vec(dsens))), inputs)
         self.constants = ca.Function("loop_constants", [inputs], [ca.vertcat(ca.SX(0, 1), *definitions)])
         dae = {"x": ca.vertcat(rig.z, ca.vec(sens)), "p": ca.vertcat(inputs, *constants), "t": tau, "ode": rates}
-        grid = [0.0, *(discard_cycles + np.asarray(phases))]
-        self.integrator = build_integrator("loop_sens", settings, dae, 0.0, grid)
-
+        self.integrators = IntegratorFactory("loop_sens", settings, dae)
         z0 = rig.initial(p)
         self.initial = ca.Function("loop_x0", [theta, base], [ca.vertcat(z0, ca.vec(ca.jacobian(z0, theta)))])
         force = rig.outputs(rig.z, rig.v, p)[0]
         dforce = ca.mtimes(ca.jacobian(force, rig.z), sens) + ca.jacobian(force, theta)
         self.output = ca.Function("loop_force", [ca.vertcat(rig.z, ca.vec(sens)), rig.v, theta, base],
                                   [force, dforce])
-        self.phases, self.n = np.asarray(phases), n
-        self.evaluate = self._build_evaluate()
 
-    def _build_evaluate(self) -> ca.Function:
-        n, points = self.n, self.phases.size
-        theta, base = ca.MX.sym("theta", n), ca.MX.sym("base", self.initial.size1_in(1))
-        amplitude, frequency = ca.MX.sym("amplitude"), ca.MX.sym("frequency")
-        inputs = ca.vertcat(theta, base, amplitude, frequency)
-        sol = self.integrator(x0=self.initial(theta, base), p=ca.vertcat(inputs, self.constants(inputs)))
-        states = sol["xf"][:, 1:]
-        phase = ca.DM(self.phases).T
-        velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * phase)
-        force, dforce = self.output.map(points)(states, velocity, theta, base)
-        jac = ca.reshape(dforce, n, points).T if n else ca.MX(points, 0)
-        return ca.Function("loop_eval", [theta, base, amplitude, frequency], [force.T, jac],
-                           ["theta", "base", "amplitude", "frequency"], ["force", "jacobian"])
+
+@lru_cache(maxsize=16)
+def loop_equations(structure, transforms, settings) -> LoopEquations:
+    """Cached :class:`LoopEquations`."""
+    return LoopEquations(structure, transforms, settings)
 
 
 @lru_cache(maxsize=64)

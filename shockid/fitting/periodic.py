@@ -72,7 +72,8 @@ import numpy as np
 
 from shockid.core.errors import InputError
 from shockid.fitting.free import apply_free
-from shockid.simulation.compiled import compiled_functions
+from shockid.simulation.compiled import IntegratorFactory, compiled_functions
+from shockid.simulation.parallel import parallel_map
 from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
 
@@ -80,7 +81,8 @@ VAPOUR_PRESSURE = 2e3  # Pa (absolute): the oil cavitates below this
 RADIUS_MARGIN = 1e-5  # m: the least clamp-to-outer-radius gap a shim stack keeps
 PRESSURE_SCALE = 1e6  # Pa: scale of the cavitation constraints
 LIFT_SCALE = 1e-3  # m: scale of the lift constraints
-STEPS_PER_CYCLE = 512  # collocation steps per cycle, spread by the states' curvature (at least one per sample)
+STEPS_PER_CYCLE = 256  # collocation steps per cycle at the fit's default rtol (see collocation_steps)
+STEPS_RTOL = 1e-7  # the rtol of STEPS_PER_CYCLE
 MONITOR_POINTS = 4096  # intervals per cycle of the simulation that places the steps
 MONITOR_POWER = 0.5  # steps spread as |y''|^0.5 (measured against 1/3 and 1/4: see adaptive_mesh)
 MONITOR_FLOOR = 0.05  # of the mean monitor, so that no part of the cycle is left without steps
@@ -98,11 +100,12 @@ class PeriodicTranscription:
     states]``, the residuals ``r(w)``, equality constraints ``g(w) = 0``, inequalities ``h(w) >= 0``."""
 
     def __init__(self, problem, no_cavitation: bool = False, max_lift: float | None = None,
-                 steps_per_cycle: int = STEPS_PER_CYCLE, degree: int = DEGREE):
+                 steps_per_cycle: int | None = None, degree: int = DEGREE):
         self.problem = problem
         rig = symbolic_rig(*problem.structure)
         self._rig, self.model = rig, rig.model
         self.nz = rig.z.shape[0]
+        steps_per_cycle = steps_per_cycle or collocation_steps(problem.settings)
         self.steps_per_cycle, self.degree = steps_per_cycle, degree
         self.collocation = collocation_function(rig, degree)
         self.outputs_map = _OutputsMaps(rig)
@@ -110,7 +113,8 @@ class PeriodicTranscription:
         self.layout = theta_layout(problem)
         self.grids = [loop.model_grid() for loop in problem.loops]
         self.mass_row, self.mass_scale = oil_mass_row(rig, problem.base)
-        self.meshes = [loop_mesh(problem, i, steps_per_cycle) for i in range(len(problem.loops))]
+        self.meshes = [loop_mesh(problem, i, steps_per_cycle, monitored)
+                       for i, monitored in enumerate(monitored_loops(problem))]
         ny = self.nz - 1
         firsts = [ca.MX.sym(f"z0_{i}", ny) for i in range(len(problem.loops))]
         blocks = [ca.MX.sym(f"y{i}", ny, degree * mesh[0].size) for i, mesh in enumerate(self.meshes)]
@@ -263,18 +267,44 @@ def _variable_columns(theta_size: int, ny: int, counts: list[int], degree: int) 
     return [make(first) for first in offsets[:-1]]
 
 
-def loop_mesh(problem, test: int, steps_per_cycle: int):
-    """The collocation steps of test ``test`` (see :func:`adaptive_mesh`), placed by the states of one
-    CVODES simulation at the start parameters (from rest, ``discard_cycles`` dropped)."""
-    loop = problem.loops[test]
-    phase = np.asarray(loop.model_grid()[0])
+def monitored_loops(problem) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """Per test, one CVODES cycle at the start parameters (from rest, ``discard_cycles`` dropped):
+    the phases [cycles] of ``MONITOR_POINTS`` equal intervals from the first sample's, and the scaled
+    states there (less the stroke, ``ny x (MONITOR_POINTS + 1)``), or None if the start cannot be
+    simulated. They place the steps (:func:`loop_mesh`) and start Newton's loop. The integrators
+    are built in this thread, the tests simulated on threads."""
     rig = symbolic_rig(*problem.structure)
-    grid = problem.discard_cycles + phase[0] + np.arange(MONITOR_POINTS + 1) / MONITOR_POINTS
-    p = problem.bases[test]
-    try:
-        states = np.asarray(call_quietly(sine_states_integrator(problem.structure, tuple(grid), problem.settings),
-                                         rig.initial(p), np.concatenate([p, [loop.amplitude, loop.frequency]])))
-    except RuntimeError:  # the start cannot be simulated: equal steps (the fit's evaluations report the failure)
+    phases = [np.asarray(loop.model_grid()[0])[0] + np.arange(MONITOR_POINTS + 1) / MONITOR_POINTS
+              for loop in problem.loops]
+    integrators = [sine_states_integrator(problem.structure, tuple(problem.discard_cycles + phase), problem.settings)
+                   for phase in phases]
+
+    def simulate(test):
+        loop, p = problem.loops[test], problem.bases[test]
+        try:
+            states = call_quietly(integrators[test], rig.initial(p), np.concatenate([p, [loop.amplitude, loop.frequency]]))
+        except RuntimeError:  # the fit's evaluations report the failure
+            return phases[test], None
+        return phases[test], np.asarray(states)
+
+    return parallel_map(simulate, range(len(problem.loops)))
+
+
+def collocation_steps(settings) -> int:
+    """Collocation steps per cycle for the integrator tolerance of ``settings``: ``STEPS_PER_CYCLE``
+    at ``STEPS_RTOL``, times ``(STEPS_RTOL / rtol) ** (1 / 5)`` (Radau IIA's order), so that the
+    periodic loop's discretisation error follows the tolerance a fit asks of CVODES. Measured on the
+    4-test benchmark (``scripts/bench_fit.py``): 256 steps at rtol 1e-7 put the estimates within
+    0.001 standard errors of trf's at rtol 1e-10 (512: 0.0005; 192: 0.009; 128: 0.025)."""
+    return max(STEPS_PER_CYCLE // 2, int(round(STEPS_PER_CYCLE * (STEPS_RTOL / settings.rtol) ** 0.2)))
+
+
+def loop_mesh(problem, test: int, steps_per_cycle: int, monitored):
+    """The collocation steps of test ``test`` (see :func:`adaptive_mesh`), placed by the states of its
+    ``monitored`` cycle (:func:`monitored_loops`); equal steps if that cycle was not simulated."""
+    phase = np.asarray(problem.loops[test].model_grid()[0])
+    _, states = monitored
+    if states is None:
         return adaptive_mesh(phase, steps_per_cycle, np.ones(MONITOR_POINTS))
     curvature = np.max(np.abs(np.diff(states, n=2, axis=1)), axis=0) * MONITOR_POINTS ** 2
     return adaptive_mesh(phase, steps_per_cycle, np.concatenate([[curvature[0]], curvature]))
@@ -326,14 +356,21 @@ def collocation_function(rig, degree: int) -> ca.Function:
 @lru_cache(maxsize=64)
 def sine_states_integrator(structure, grid: tuple[float, ...], settings) -> ca.Function:
     """``(z0, [p; A; f]) -> scaled states (less the stroke)`` of the sine test at ``grid`` [cycles]."""
+    integrator = _sine_states_integrators(structure, settings)(0.0, grid)
+    rig = symbolic_rig(*structure)
+    z0, p = ca.MX.sym("z0", rig.z.shape[0]), ca.MX.sym("p", rig.p.shape[0] + 2)
+    return ca.Function("sine_states", [z0, p], [integrator(x0=z0, p=p)["xf"][1:, :]])
+
+
+@lru_cache(maxsize=16)
+def _sine_states_integrators(structure, settings) -> IntegratorFactory:
+    """The sine test's scaled states in normalised time, parameters ``[p; amplitude; frequency]``."""
     rig = symbolic_rig(*structure)
     tau, amplitude, frequency = ca.SX.sym("tau"), ca.SX.sym("amplitude"), ca.SX.sym("frequency")
     velocity = 2 * np.pi * frequency * amplitude * ca.cos(2 * np.pi * tau)
     dae = {"x": rig.z, "t": tau, "p": ca.vertcat(rig.p, amplitude, frequency),
            "ode": ca.substitute(rig.zdot, rig.v, velocity) / frequency}
-    integrator = ca.integrator("sine_states", settings.method, dae, 0.0, list(grid), settings.casadi_options())
-    z0, p = ca.MX.sym("z0", rig.z.shape[0]), ca.MX.sym("p", dae["p"].shape[0])
-    return ca.Function("sine_states", [z0, p], [integrator(x0=z0, p=p)["xf"][1:, :]])
+    return IntegratorFactory("sine_states", settings, dae)
 
 
 def theta_layout(problem) -> np.ndarray:
@@ -456,14 +493,14 @@ def _dense_or_sparse(value):
 
 
 def fit_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_cavitation: bool = False,
-                 max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE, jit: bool = False):
+                 max_lift: float | None = None, steps_per_cycle: int | None = None, jit: bool = False):
     """Fit ``problem`` by the periodic NLP from each start; the :class:`FitResult` of the best."""
     return solve_periodic(problem, starts, lower, upper, max_iterations, no_cavitation, max_lift,
                           steps_per_cycle, jit)[0]
 
 
 def solve_periodic(problem, starts, lower, upper, max_iterations: int = 100, no_cavitation: bool = False,
-                   max_lift: float | None = None, steps_per_cycle: int = STEPS_PER_CYCLE, jit: bool = False):
+                   max_lift: float | None = None, steps_per_cycle: int | None = None, jit: bool = False):
     """``(FitResult, diagnostics)``: the fit of :func:`fit_periodic` and, at its solution, the largest
     continuity/periodicity residual (scaled states), the count of active inequality constraints and
     the time spent building the NLP [s], and IPOPT's process time split into the NLP's functions and

@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.sparse import csc_matrix
 
 from shockid.fitting.free import apply_free
@@ -39,12 +40,13 @@ class PeriodicLoopModel:
     of one test, shaped as :class:`shockid.fitting.loop_model.LoopSensitivity`'s, by the periodic
     collocation loop; it keeps the last solution to start the next one from."""
 
-    def __init__(self, kernels: "CollocationKernels", grid, mesh, discard_cycles: int, settings):
+    def __init__(self, kernels: "CollocationKernels", grid, mesh, discard_cycles: int, settings, monitored=None):
         self.kernels, self.discard_cycles, self.settings = kernels, discard_cycles, settings
         self.phase = np.asarray(grid, dtype=float)
         self.starts, self.lengths, self.sample_steps = mesh
         self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.phase.size)
         self.last = None  # (theta, z, dz/dtheta) of the last solution
+        self.first = kernels.interpolated_start(monitored, self.starts, self.lengths) if monitored else None
 
     def evaluate(self, theta, base, amplitude: float, frequency: float):
         theta = np.asarray(theta, dtype=float)
@@ -53,6 +55,8 @@ class PeriodicLoopModel:
         if self.last is not None:
             previous, z, sensitivity = self.last
             starts.append(z + sensitivity @ (theta - previous))
+        elif self.first is not None:
+            starts.append(self.first)
         starts.append(None)
         for z in starts:
             if z is None:
@@ -163,7 +167,15 @@ class CollocationKernels:
         # A^-1 [B, I] per step (A = d eq / d Y, B = d eq / d y0), by CasADi's symbolic QR, in the compiled kernel
         solved = ca.solve(local, ca.horzcat(ca.densify(ca.jacobian(equations, y0)), ca.SX.eye(ny * degree)))
         inputs = [y0, Y, rig.p, amplitude, frequency, t0, h]
-        step = ca.Function("collocation_step", inputs, [equations, ca.vec(solved)])
+        # the subexpressions of the parameters, amplitude and frequency alone (two thirds of the model's
+        # instructions, most of its exp and log) are computed once per call, not at every node of every step
+        outputs, constants, definitions = ca.extract_parametric(ca.cse(ca.vertcat(equations, ca.vec(solved))),
+                                                               ca.vertcat(rig.p, amplitude, frequency))
+        self.step_constants = ca.Function("collocation_constants", [rig.p, amplitude, frequency],
+                                          [ca.vertcat(ca.SX(0, 1), *definitions)])
+        size = equations.shape[0]
+        step = ca.Function("collocation_step", [y0, Y, rig.p, amplitude, frequency, ca.vertcat(ca.SX(0, 1), *constants),
+                                                t0, h], [outputs[:size], outputs[size:]])
         step_parameters = ca.Function("collocation_parameters", inputs,
                                       [ca.vec(ca.densify(ca.jacobian(equations, p_selected)))])
         force = rig.outputs(rig.z, rig.v, rig.p)[0]
@@ -174,10 +186,10 @@ class CollocationKernels:
         mass = rig.oil_mass(ca.vertcat(stroke, y), rig.p) - rig.oil_mass(rig.initial(rig.p), rig.p)
         oil = ca.Function("oil_mass_row", [stroke, y, rig.p], [mass, ca.densify(ca.jacobian(mass, y)).T,
                                                       ca.densify(ca.jacobian(mass, p_selected)).T])
-        functions = [step, step_parameters, node, oil]
+        functions = [step, step_parameters, node, oil, self.step_constants]
         if jit:
             functions = compiled_functions("periodic_kernels", functions) or functions
-        self.step, self.step_parameters, self.node, self.oil = functions
+        self.step, self.step_parameters, self.node, self.oil, self.step_constants = functions
 
     def parameters(self, base, theta):
         """The flat parameter vector at ``theta`` and ``d p_selected / d theta``."""
@@ -198,7 +210,8 @@ class CollocationKernels:
         return {"size": ny + ny * degree * steps, "closing": closing, "steps": steps, "ny": ny, "block": ny * degree,
                 "last": ny + ((steps - 1) * degree + degree - 1) * ny,
                 "samples": _start_columns(np.asarray(sample_steps), ny, degree),
-                "step": _MappedCall(_own(self.step).map(f"steps_{steps}", "serial", steps, [2, 3, 4], [])),
+                "step": _MappedCall(_own(self.step).map(f"steps_{steps}", "serial", steps, [2, 3, 4, 5], [])),
+                "step_constants": _MappedCall(_own(self.step_constants)),
                 "step_parameters": _MappedCall(_own(self.step_parameters).map(f"step_parameters_{steps}", "serial",
                                                                               steps, [2, 3, 4], [])),
                 "oil": _MappedCall(_own(self.oil)),
@@ -207,7 +220,9 @@ class CollocationKernels:
     def linearise(self, pattern, z, p, amplitude, frequency, starts, lengths, phase):
         """``g`` and ``G_z`` (a :class:`PeriodicJacobian`, not yet factorised) at the states ``z``."""
         ny, steps = self.ny, pattern["steps"]
-        eq, solved = pattern["step"](self._step_starts(z, steps), z[ny:], p, [amplitude], [frequency], starts, lengths)
+        (constants,) = pattern["step_constants"](p, [amplitude], [frequency])
+        eq, solved = pattern["step"](self._step_starts(z, steps), z[ny:], p, [amplitude], [frequency], constants,
+                                     starts, lengths)
         rows, mass_y, _ = self._closing_and_mass(pattern, z, p, amplitude, phase)
         return np.concatenate([eq, rows]), PeriodicJacobian(solved, pattern, mass_y)
 
@@ -248,12 +263,23 @@ class CollocationKernels:
         """``z`` from one CVODES simulation from rest at mid-stroke, ``discard_cycles`` dropped."""
         from shockid.fitting.periodic import sine_states_integrator
 
-        points = np.asarray(ca.collocation_points(self.degree, "radau"))
-        times = (starts[:, None] + lengths[:, None] * points[None, :]).ravel()
-        grid = discard_cycles + np.concatenate([[starts[0]], times])
+        grid = discard_cycles + self._node_phases(starts, lengths)
         integrator = sine_states_integrator(self.structure, tuple(grid), settings)
         states = np.asarray(call_quietly(integrator, self.rig.initial(p), np.concatenate([p, [amplitude, frequency]])))
         return states.ravel(order="F")
+
+    def interpolated_start(self, monitored, starts, lengths):
+        """``z`` from the monitored CVODES cycle of the mesh (:func:`shockid.fitting.periodic.monitored_loop`),
+        interpolated to the collocation nodes by a cubic spline; None if that cycle was not simulated."""
+        phases, states = monitored
+        if states is None:
+            return None
+        return CubicSpline(phases, states, axis=1)(self._node_phases(starts, lengths)).ravel(order="F")
+
+    def _node_phases(self, starts, lengths):
+        """The phases [cycles] of ``z``'s columns: ``phi_0``, then every step's collocation points."""
+        points = np.asarray(ca.collocation_points(self.degree, "radau"))
+        return np.concatenate([[starts[0]], (starts[:, None] + lengths[:, None] * points[None, :]).ravel()])
 
 
 def _own(function: ca.Function) -> ca.Function:
@@ -301,11 +327,15 @@ def collocation_kernels(structure, transforms, degree: int, mass_row: int, mass_
 
 def periodic_models(problem, steps_per_cycle: int | None = None) -> list[PeriodicLoopModel]:
     """One :class:`PeriodicLoopModel` per test of ``problem`` (the mesh of :mod:`shockid.fitting.periodic`)."""
-    from shockid.fitting.periodic import DEGREE, STEPS_PER_CYCLE, loop_mesh, oil_mass_row
+    from shockid.fitting.periodic import DEGREE, collocation_steps, loop_mesh, monitored_loops, oil_mass_row
 
     rig = symbolic_rig(*problem.structure)
     row, scale = oil_mass_row(rig, problem.base)
     transforms = tuple(f.transform() for f in problem.damper_free)
     kernels = collocation_kernels(problem.structure, transforms, DEGREE, row, scale, problem.settings.jit)
-    return [PeriodicLoopModel(kernels, loop.model_grid()[0], loop_mesh(problem, i, steps_per_cycle or STEPS_PER_CYCLE),
-                              problem.discard_cycles, problem.settings) for i, loop in enumerate(problem.loops)]
+    monitored = monitored_loops(problem)
+    steps = steps_per_cycle or collocation_steps(problem.settings)
+    return [PeriodicLoopModel(kernels, loop.model_grid()[0],
+                              loop_mesh(problem, i, steps, monitored[i]),
+                              problem.discard_cycles, problem.settings, monitored[i])
+            for i, loop in enumerate(problem.loops)]

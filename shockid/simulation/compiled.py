@@ -70,17 +70,29 @@ def cache_dir() -> Path:
     return Path(user_cache_dir("shockid", appauthor=False)) / "compiled"
 
 
+class IntegratorFactory:
+    """``casadi.integrator`` of one SX ``dae`` on any output grid, with the settings' method and
+    tolerances (plus ``options``), calling the compiled ``daeF`` and ``jacF`` when ``settings.jit``
+    (see :func:`compiled_solver_functions`). The DAE function and the compiled pair are built once,
+    so an integrator on a new grid costs only CasADi's construction."""
+
+    def __init__(self, name: str, settings: SolverSettings, dae: dict, options: dict | None = None):
+        self.name, self.method = name, settings.method
+        self.oracle = dae_function(name, dae)
+        self.options = {**settings.casadi_options(), **(options or {})}
+        functions = compiled_solver_functions(self.oracle) if settings.jit else None
+        if functions:  # derivatives of the integrator build their own functions from the oracle (the compiled
+            # ones have no derivatives; without the empty cache the augmented integrator would inherit them)
+            self.options["cache"] = functions
+            self.options["augmented_options"] = {**self.options.get("augmented_options", {}), "cache": {}}
+
+    def __call__(self, t0: float, grid) -> ca.Function:
+        return ca.integrator(self.name, self.method, self.oracle, t0, list(grid), self.options)
+
+
 def build_integrator(name: str, settings: SolverSettings, dae: dict, t0: float, grid, options: dict | None = None):
-    """``casadi.integrator`` of the SX ``dae`` with the settings' method and tolerances (plus ``options``),
-    calling the compiled ``daeF`` and ``jacF`` when ``settings.jit`` (see :func:`compiled_solver_functions`)."""
-    oracle = dae_function(name, dae)
-    options = {**settings.casadi_options(), **(options or {})}
-    functions = compiled_solver_functions(oracle) if settings.jit else None
-    if functions:  # derivatives of the integrator build their own functions from the oracle (the compiled
-        # ones have no derivatives; without the empty cache the augmented integrator would inherit them)
-        options["cache"] = functions
-        options["augmented_options"] = {**options.get("augmented_options", {}), "cache": {}}
-    return ca.integrator(name, settings.method, oracle, t0, list(grid), options)
+    """The integrator of ``dae`` from ``t0`` over ``grid`` (see :class:`IntegratorFactory`)."""
+    return IntegratorFactory(name, settings, dae, options)(t0, grid)
 
 
 def compiled_solver_functions(oracle: ca.Function) -> dict[str, ca.Function] | None:
