@@ -112,17 +112,55 @@ def test_periodic_is_a_fit_method_on_the_command_line(capsys):
     assert "nothing.csv" in error and "invalid choice" not in error
 
 
-def test_the_default_method_is_periodic_except_with_a_thermal_state_or_dense_phases():
-    """A lumped temperature drifts from cycle to cycle: its loop is not periodic, so trf fits it;
-    so it does a test sampled at more distinct phases than the periodic loop's steps."""
+def test_the_default_method_is_periodic_except_with_a_thermal_state():
+    """A lumped temperature drifts from cycle to cycle: its loop is not periodic, so trf fits it."""
     from dataclasses import replace
 
     from shockid.dampers.components import ThermalMass
-    from shockid.fitting.problem import DENSE_PHASES, default_method
+    from shockid.fitting.problem import default_method
 
     truth, problem = _problem()
     assert default_method(problem) == "periodic"
     warming = replace(truth, thermal_mass=ThermalMass())
     assert default_method(FitProblem(problem.loops, initial=warming, free=FREE)) == "trf"
-    dense = _cvodes_loops(truth, points=DENSE_PHASES + 100)[:1]  # a step per sample interval: CVODES is cheaper
-    assert default_method(FitProblem(dense, initial=truth, free=FREE)) == "trf"
+
+
+def test_the_collocation_polynomial_between_nodes_reproduces_a_cubic():
+    """The weights that give the states at samples inside a step are the Lagrange basis of the step's
+    start and its three Radau points: exact for any cubic, and they sum to 1."""
+    from shockid.fitting.periodic_loop import _sample_interpolation
+
+    offsets = np.array([0.0, 0.03, 0.37, 0.5, 0.91, 0.999])
+    columns, weights = _sample_interpolation(np.array([0, 1, 1, 2, 5, 7]), offsets, ny=3, degree=3)
+    nodes = np.concatenate([[0.0], np.asarray(ca.collocation_points(3, "radau"))])
+    cubic = np.polynomial.Polynomial([0.3, -1.2, 2.5, 4.0])
+    np.testing.assert_allclose(weights @ cubic(nodes), cubic(offsets), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, rtol=0, atol=1e-14)
+    assert columns.shape == (6, 4, 3)
+    np.testing.assert_array_equal(columns[0, 0], [0, 1, 2])  # the first step starts at y(phi_0)
+    np.testing.assert_array_equal(columns[1, 0], columns[0, 3])  # a step starts where the last one ended
+
+
+def test_a_test_with_more_phases_than_steps_interpolates_inside_steps():
+    """2000 sample phases per cycle on 256 steps: the samples fall inside steps, the loop there (the
+    collocation polynomial) matches CVODES's steady loop (rtol 1e-10, 8 cycles dropped) within 2e-5
+    NRMSE (measured 7.5e-6), and the force Jacobian still matches finite differences."""
+    from shockid.fitting.loop_model import loop_forces
+    from shockid.simulation.settings import SolverSettings
+
+    truth = _truth()
+    loop = _cvodes_loops(truth, points=2000)[0]
+    problem = FitProblem([loop], initial=truth, free=FREE)
+    model = periodic_models(problem, steps_per_cycle=256)[0]
+    assert model.starts.size == 256 and np.count_nonzero(model.sample_offsets) > 1500
+    theta = np.zeros(len(FREE))
+    force, jacobian = model.evaluate(theta, problem.bases[0], loop.amplitude, loop.frequency)
+    reference = loop_forces(truth, [loop], SolverSettings(rtol=1e-10, atol=1e-12, max_steps=10 ** 6),
+                            discard_cycles=8)[0]
+    at_samples = force[loop.model_grid()[1]]
+    assert np.sqrt(np.mean((at_samples - reference) ** 2) / np.mean(reference ** 2)) < 2e-5
+    step = np.array([1e-5, 0.0])
+    up, _ = model.evaluate(theta + step, problem.bases[0], loop.amplitude, loop.frequency)
+    down, _ = model.evaluate(theta - step, problem.bases[0], loop.amplitude, loop.frequency)
+    difference = (up - down) / 2e-5
+    assert np.max(np.abs(jacobian[:, 0] - difference)) <= 1e-5 * np.max(np.abs(difference))

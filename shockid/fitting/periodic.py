@@ -299,15 +299,18 @@ def collocation_steps(settings) -> int:
     return max(STEPS_PER_CYCLE // 2, int(round(STEPS_PER_CYCLE * (STEPS_RTOL / settings.rtol) ** 0.2)))
 
 
-def loop_mesh(problem, test: int, steps_per_cycle: int, monitored):
-    """The collocation steps of test ``test`` (see :func:`adaptive_mesh`), placed by the states of its
-    ``monitored`` cycle (:func:`monitored_loops`); equal steps if that cycle was not simulated."""
+def loop_mesh(problem, test: int, steps_per_cycle: int, monitored, at_samples: bool = True):
+    """The collocation steps of test ``test``, placed by the states of its ``monitored`` cycle
+    (:func:`monitored_loops`; equal steps if that cycle was not simulated): cut at the samples
+    (:func:`adaptive_mesh`) or, with ``at_samples=False``, free of them (:func:`free_mesh`)."""
     phase = np.asarray(problem.loops[test].model_grid()[0])
     _, states = monitored
     if states is None:
-        return adaptive_mesh(phase, steps_per_cycle, np.ones(MONITOR_POINTS))
-    curvature = np.max(np.abs(np.diff(states, n=2, axis=1)), axis=0) * MONITOR_POINTS ** 2
-    return adaptive_mesh(phase, steps_per_cycle, np.concatenate([[curvature[0]], curvature]))
+        curvature = np.ones(MONITOR_POINTS)
+    else:
+        curvature = np.max(np.abs(np.diff(states, n=2, axis=1)), axis=0) * MONITOR_POINTS ** 2
+        curvature = np.concatenate([[curvature[0]], curvature])
+    return (adaptive_mesh if at_samples else free_mesh)(phase, steps_per_cycle, curvature)
 
 
 def adaptive_mesh(phase: np.ndarray, steps_per_cycle: int, curvature: np.ndarray):
@@ -320,17 +323,37 @@ def adaptive_mesh(phase: np.ndarray, steps_per_cycle: int, curvature: np.ndarray
     Measured on the 13 shipped reference tests (NRMSE of the periodic loop against CVODES at rtol
     1e-10): steps of at most 1/512 cycle (about 810 per test here) 7e-8 to 1.1e-4; this mesh with the
     same count 1e-8 to 4e-6, and with 575 steps 1.3e-7 to 3e-5."""
-    monitor = curvature ** MONITOR_POWER
-    monitor = monitor + MONITOR_FLOOR * monitor.mean()
-    cumulative = np.concatenate([[0.0], np.cumsum(monitor)])
+    cumulative = _monitor_share(curvature)
     ends = np.append(phase, phase[0] + 1.0) - phase[0]
-    share = np.diff(np.interp(ends, np.linspace(0.0, 1.0, monitor.size + 1), cumulative)) / cumulative[-1]
+    share = np.diff(np.interp(ends, np.linspace(0.0, 1.0, cumulative.size), cumulative))
     cuts = np.maximum(1, np.round(share * steps_per_cycle)).astype(int)
     lengths = np.diff(ends)
     starts = np.concatenate([p + h / n * np.arange(n) for p, h, n in zip(phase, lengths, cuts)])
     step_lengths = np.repeat(lengths / cuts, cuts)
     first_steps = np.concatenate([[0], np.cumsum(cuts)[:-1]])
     return starts, step_lengths, first_steps
+
+
+def free_mesh(phase: np.ndarray, steps_per_cycle: int, curvature: np.ndarray):
+    """``steps_per_cycle`` steps over one cycle from ``phase[0]``, spread as by :func:`adaptive_mesh` but
+    not cut at the samples (for a test sampled at more phases than that): the step starts and lengths
+    [cycles], the step holding each sample, and the sample's place in it (0 at its start, below 1)."""
+    cumulative = _monitor_share(curvature)
+    edges = phase[0] + np.interp(np.arange(steps_per_cycle + 1) / steps_per_cycle, cumulative,
+                                 np.linspace(0.0, 1.0, cumulative.size))
+    edges[0], edges[-1] = phase[0], phase[0] + 1.0
+    starts, lengths = edges[:-1], np.diff(edges)
+    steps = np.clip(np.searchsorted(edges, phase, side="right") - 1, 0, steps_per_cycle - 1)
+    return starts, lengths, steps, np.clip((phase - starts[steps]) / lengths[steps], 0.0, 1.0)
+
+
+def _monitor_share(curvature: np.ndarray) -> np.ndarray:
+    """The cumulative share of the cycle's steps at the ends of ``curvature``'s equal intervals (0 to 1):
+    ``curvature ** MONITOR_POWER`` plus ``MONITOR_FLOOR`` of its mean."""
+    monitor = curvature ** MONITOR_POWER
+    monitor = monitor + MONITOR_FLOOR * monitor.mean()
+    cumulative = np.concatenate([[0.0], np.cumsum(monitor)])
+    return cumulative / cumulative[-1]
 
 
 def collocation_function(rig, degree: int) -> ca.Function:

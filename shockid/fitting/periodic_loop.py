@@ -43,8 +43,8 @@ class PeriodicLoopModel:
     def __init__(self, kernels: "CollocationKernels", grid, mesh, discard_cycles: int, settings, monitored=None):
         self.kernels, self.discard_cycles, self.settings = kernels, discard_cycles, settings
         self.phase = np.asarray(grid, dtype=float)
-        self.starts, self.lengths, self.sample_steps = mesh
-        self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.phase.size)
+        self.starts, self.lengths, self.sample_steps, self.sample_offsets = mesh
+        self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.sample_offsets)
         self.last = None  # (theta, z, dz/dtheta) of the last solution
         self.first = kernels.interpolated_start(monitored, self.starts, self.lengths) if monitored else None
 
@@ -201,15 +201,18 @@ class CollocationKernels:
                 dp[row[i], j] = p[i] if log else scale
         return p, dp
 
-    def pattern(self, steps: int, sample_steps, samples: int) -> dict:
-        """What one mesh needs: the columns of ``z`` holding the states at the samples, the
-        periodicity rows, and its own mapped calls (one per test, so that tests run on threads).
-        ``z = [y at phi_0; vec(Y)]``, ``Y`` the collocation states (``ny x degree`` per step)."""
+    def pattern(self, steps: int, sample_steps, sample_offsets) -> dict:
+        """What one mesh needs: the states at the samples as weights of ``z``'s columns (the step's
+        collocation polynomial at the sample's place in the step), the periodicity rows, and its own
+        mapped calls (one per test, so that tests run on threads). ``z = [y at phi_0; vec(Y)]``, ``Y``
+        the collocation states (``ny x degree`` per step)."""
         ny, degree = self.ny, self.degree
+        samples = len(sample_steps)
         closing = [r for r in range(ny) if r != self.mass_row - 1]
+        columns, weights = _sample_interpolation(np.asarray(sample_steps), np.asarray(sample_offsets), ny, degree)
         return {"size": ny + ny * degree * steps, "closing": closing, "steps": steps, "ny": ny, "block": ny * degree,
                 "last": ny + ((steps - 1) * degree + degree - 1) * ny,
-                "samples": _start_columns(np.asarray(sample_steps), ny, degree),
+                "samples": columns, "weights": weights,
                 "step": _MappedCall(_own(self.step).map(f"steps_{steps}", "serial", steps, [2, 3, 4, 5], [])),
                 "step_constants": _MappedCall(_own(self.step_constants)),
                 "step_parameters": _MappedCall(_own(self.step_parameters).map(f"step_parameters_{steps}", "serial",
@@ -237,12 +240,14 @@ class CollocationKernels:
         g_p[:steps * m] = jac_p.reshape(steps, nsel, m).transpose(0, 2, 1).reshape(steps * m, nsel)
         g_p[-1] = self._closing_and_mass(pattern, z, p, amplitude, phase)[2]
         scale = self.rig.model.state_scales[0]
-        columns = pattern["samples"]
-        nodes = np.vstack([amplitude * np.sin(2 * np.pi * phase) / scale, z[columns].T])
+        columns, weights = pattern["samples"], pattern["weights"]
+        states = np.einsum("sj,sjk->sk", weights, z[columns])
+        nodes = np.vstack([amplitude * np.sin(2 * np.pi * phase) / scale, states.T])
         velocity = 2 * np.pi * frequency * amplitude * np.cos(2 * np.pi * phase)
         force, force_y, force_p = pattern["node"](nodes.ravel(order="F"), velocity, p)
-        r_z = csc_matrix((force_y, (np.repeat(np.arange(phase.size), ny), columns.ravel())),
-                         shape=(phase.size, pattern["size"]))
+        entries = weights[:, :, None] * force_y.reshape(phase.size, 1, ny)
+        rows = np.broadcast_to(np.arange(phase.size)[:, None, None], columns.shape)
+        r_z = csc_matrix((entries.ravel(), (rows.ravel(), columns.ravel())), shape=(phase.size, pattern["size"]))
         return g_p, force, r_z, force_p.reshape(phase.size, nsel)
 
     def _step_starts(self, z, steps):
@@ -310,12 +315,22 @@ class _MappedCall:
         return [out.copy() for out in self.outputs]
 
 
-def _start_columns(steps, ny: int, degree: int) -> np.ndarray:
-    """``(steps, ny)`` columns of ``z`` holding each step's start state: ``y`` at ``phi_0`` for the
-    first step, the previous step's last collocation state after it."""
+def _sample_interpolation(steps, offsets, ny: int, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """The states at samples inside steps: ``(samples, degree + 1, ny)`` columns of ``z`` (the step's
+    start state, ``y`` at ``phi_0`` for the first step and the previous step's end after it, then its
+    collocation states) and ``(samples, degree + 1)`` weights, the Lagrange basis of the collocation
+    polynomial through ``[0, radau points]`` at each sample's place ``offsets`` in its step."""
     previous_end = ny + ((steps - 1) * degree + degree - 1) * ny
-    base = np.where(steps == 0, 0, previous_end)
-    return base[:, None] + np.arange(ny)[None, :]
+    start = np.where(steps == 0, 0, previous_end)
+    collocation = ny + (steps[:, None] * degree + np.arange(degree)[None, :]) * ny
+    bases = np.hstack([start[:, None], collocation])
+    nodes = np.concatenate([[0.0], np.asarray(ca.collocation_points(degree, "radau"))])
+    weights = np.ones((offsets.size, nodes.size))
+    for j, node in enumerate(nodes):
+        for m, other in enumerate(nodes):
+            if m != j:
+                weights[:, j] *= (offsets - other) / (node - other)
+    return bases[:, :, None] + np.arange(ny)[None, None, :], weights
 
 
 @lru_cache(maxsize=16)
@@ -335,7 +350,13 @@ def periodic_models(problem, steps_per_cycle: int | None = None) -> list[Periodi
     kernels = collocation_kernels(problem.structure, transforms, DEGREE, row, scale, problem.settings.jit)
     monitored = monitored_loops(problem)
     steps = steps_per_cycle or collocation_steps(problem.settings)
-    return [PeriodicLoopModel(kernels, loop.model_grid()[0],
-                              loop_mesh(problem, i, steps, monitored[i]),
-                              problem.discard_cycles, problem.settings, monitored[i])
-            for i, loop in enumerate(problem.loops)]
+    models = []
+    for i, loop in enumerate(problem.loops):
+        grid = loop.model_grid()[0]
+        if len(grid) > steps:  # more sample phases than steps: the samples fall inside steps
+            mesh = loop_mesh(problem, i, steps, monitored[i], at_samples=False)
+        else:
+            starts, lengths, sample_steps = loop_mesh(problem, i, steps, monitored[i])
+            mesh = starts, lengths, sample_steps, np.zeros(len(grid))
+        models.append(PeriodicLoopModel(kernels, grid, mesh, problem.discard_cycles, problem.settings, monitored[i]))
+    return models

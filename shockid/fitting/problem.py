@@ -38,7 +38,6 @@ from shockid.simulation.settings import SolverSettings, call_quietly
 from shockid.simulation.symbolic import structure_of
 
 SOLVERS = ("trf", "ipopt", "nlp", "periodic")
-DENSE_PHASES = 1024  # distinct sample phases per test above which single shooting is the faster default
 FAILURE_RESIDUAL = 10.0  # residual of every sample when the integrator fails: far above any fit's
 
 
@@ -358,15 +357,10 @@ def _strictly_inside(theta, lower, upper, margin: float = 1e-3):
 
 def default_method(problem: FitProblem) -> str:
     """``"periodic"``, or ``"trf"`` where the model has a thermal state (its temperature drifts
-    from cycle to cycle, so the loop is not periodic) or a test has more than ``DENSE_PHASES``
-    distinct sample phases (every sample interval holds a collocation step, so the periodic loop's
-    cost grows with them, while CVODES's does not: 14.5 s against 5.8 s on the shipped real MR
-    damper's 2000-3138 phases per test)."""
+    from cycle to cycle, so the loop is not periodic)."""
     from shockid.simulation.symbolic import symbolic_rig
 
-    if symbolic_rig(*problem.structure).model.thermal_state:
-        return "trf"
-    return "trf" if max(len(grid) for grid, _ in problem._grids) > DENSE_PHASES else "periodic"
+    return "trf" if symbolic_rig(*problem.structure).model.thermal_state else "periodic"
 
 
 def fit(problem: FitProblem, method: str | None = None, theta0: np.ndarray | None = None, multistart: int = 0,
