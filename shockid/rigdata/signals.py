@@ -19,7 +19,7 @@ import numpy as np
 WINDOW_PER_PERIOD = 1 / 20  # smoothing window as a share of the test period
 DERIVATIVE_METHOD = "Savitzky-Golay cubic over 1/20 period, centred: no lag"
 POLYORDER = 3
-MAX_REFINE_SAMPLES = 20000
+MAX_REFINE_SAMPLES = 8000  # samples the frequency refinement looks at (every n-th of a long record)
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,8 @@ SPECTRUM_POINTS = 65536  # samples the spectral frequency estimate looks at
 
 
 def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
-    """Frequency [Hz] of the largest non-zero spectral peak (Hann window, 8x zero padding).
+    """Frequency [Hz] of the largest non-zero spectral peak (Hann window, 2x zero padding: within a
+    quarter of the record's frequency resolution, inside the bracket of :func:`refine_frequency`).
 
     A long record is decimated to at most :data:`SPECTRUM_POINTS` samples of its uniform grid first
     (only those points are interpolated): the stroke of a rig test is far below the decimated
@@ -67,7 +68,7 @@ def dominant_frequency(time: np.ndarray, x: np.ndarray) -> float:
     grid = linspace_at(float(time[0]), float(time[-1]), time.size, np.arange(0, time.size, step))
     xu = np.interp(grid, time, x)
     dt = (grid[-1] - grid[0]) / (grid.size - 1)
-    n_fft = 8 * grid.size
+    n_fft = 2 * grid.size
     spectrum = np.abs(np.fft.rfft((xu - xu.mean()) * np.hanning(xu.size), n_fft))
     frequencies = np.fft.rfftfreq(n_fft, dt)
     spectrum[frequencies < 0.5 / (grid[-1] - grid[0])] = 0.0  # below half a cycle per record
@@ -99,7 +100,7 @@ def _sine_least_squares(sin: np.ndarray, cos: np.ndarray, x: np.ndarray) -> tupl
 
 def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> float:
     """The frequency [Hz] within +-0.5/duration of ``guess`` whose least-squares sine fits ``(time, x)``
-    best (bounded Brent search, on every n-th sample of a long record: at most ~20000)."""
+    best (bounded Brent search, on every n-th sample of a long record: at most ~MAX_REFINE_SAMPLES)."""
     from scipy.optimize import minimize_scalar
 
     half_width = 0.5 / (time[-1] - time[0])
