@@ -6,6 +6,7 @@ Cases (each a function returning table rows, so that ``bench_fit.py`` can import
   30 % perturbed start, as in ``bench_fit.py``;
 - :func:`reference_rows`: the shipped reference data (``measurements/reference_damper/``, 13 tests,
   the default free set and the load-cell offset) (``--reference``);
+- :func:`real_rows`: the shipped real MR damper, trf and periodic (``--real``);
 - :func:`random_start_rows`: the share of seeded random starts (each parameter x1/3 to x3) that
   reach the best cost (``--starts N``), for trf, periodic and nlp.
 
@@ -59,7 +60,7 @@ per solve: 25.7 s with the automatic METIS ordering); with AMD (now the default)
 whole nlp fit measured 53 s CPU again (IPOPT 20 s, functions 20 s on a more loaded machine), so the
 13-test figures above are still the ones to beat. Usage::
 
-    python scripts/bench_nlp.py [--json] [--reference] [--starts 20] [--steps-per-cycle 512]
+    python scripts/bench_nlp.py [--json] [--reference] [--real] [--starts 20]
 """
 
 from __future__ import annotations
@@ -104,10 +105,11 @@ def _timed(call):
     return value, time.process_time() - t0
 
 
-def compare(case: str, problem: FitProblem, max_iterations: int = 100, jit: bool = True) -> list[dict]:
-    """trf and nlp on one problem, each from the problem's start; with ``jit`` also the nlp with its
-    functions compiled (``nlp jit (compile)``: the first call, which compiles on a cache miss; ``nlp
-    jit``: a second call, loading the library). CPU is this process's time (the C compiler's is not)."""
+def compare(case: str, problem: FitProblem, max_iterations: int = 100, jit: bool = True, nlp: bool = True) -> list[dict]:
+    """trf, periodic and (with ``nlp``) nlp on one problem, each from the problem's start; with ``jit``
+    also the nlp with its functions compiled (``nlp jit (compile)``: the first call, which compiles on a
+    cache miss; ``nlp jit``: a second call, loading the library). CPU is this process's time (the C
+    compiler's is not)."""
     lower, upper = problem.theta_bounds()
     start = [np.zeros(problem.theta_size)]
     trf, cpu = _timed(lambda: fit(problem, method="trf", max_iterations=max_iterations))
@@ -115,7 +117,7 @@ def compare(case: str, problem: FitProblem, max_iterations: int = 100, jit: bool
     for label in ("periodic (compile)", "periodic"):
         periodic, cpu = _timed(lambda: fit(problem, method="periodic", max_iterations=max_iterations))
         rows.append({**_row(case, periodic, cpu, trf), "method": label})
-    variants = [("nlp", False)] + ([("nlp jit (compile)", True), ("nlp jit", True)] if jit else [])
+    variants = ([("nlp", False)] + ([("nlp jit (compile)", True), ("nlp jit", True)] if jit else [])) if nlp else []
     for label, compiled in variants:
         (nlp, diagnostics), cpu = _timed(lambda: solve_periodic(problem, start, lower, upper, max_iterations,
                                                                 jit=compiled))
@@ -140,6 +142,20 @@ def reference_problem() -> FitProblem:
 
 def reference_rows() -> list[dict]:
     return compare("reference data (13 tests)", reference_problem())
+
+
+def real_rows() -> list[dict]:
+    """The shipped real MR damper (``measurements/utfsm_mr_damper/``: 3 tests of 2000-3138 sample phases),
+    as ``scripts/fit_real_damper.py`` fits it; trf and periodic (the full-space NLP would hold a step per
+    sample interval)."""
+    from shockid.rigdata.reader import read_rig_series
+
+    from fit_real_damper import COLUMNS, DATA, SIGN
+
+    loops = loops_from_measurements(read_rig_series(DATA, COLUMNS, SIGN))
+    initial = default_parameters()
+    free = (*model_class(topology_of(initial)).default_free, FORCE_OFFSET)
+    return compare("real MR damper (3 tests)", FitProblem(loops, initial=initial, free=free), nlp=False)
 
 
 def random_start_rows(count: int = 20, seed: int = 0, methods=("trf", "periodic", "nlp")) -> list[dict]:
@@ -175,10 +191,13 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--reference", action="store_true", help="also the 13 shipped reference tests")
     parser.add_argument("--starts", type=int, default=0, help="seeded random starts (each parameter x1/3 to x3)")
+    parser.add_argument("--real", action="store_true", help="also the shipped real MR damper (trf and periodic)")
     args = parser.parse_args()
     rows = benchmark_rows()
     if args.reference:
         rows += reference_rows()
+    if args.real:
+        rows += real_rows()
     if args.starts:
         rows += random_start_rows(args.starts)
     if args.json:

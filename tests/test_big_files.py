@@ -210,28 +210,29 @@ def test_no_bin_straddles_the_phase_clusters_of_a_coarsely_sampled_test():
     assert np.ptp(counts) <= 0.1 * np.mean(counts)  # (the cluster at phase 0 is cut in two by the wrap)
 
 
-def synthetic_test(samples: int, cycles: int, noise: float, seed: int = 0) -> Measurement:
-    """A 2 Hz, 50 mm sine of the bundled damper sampled ``samples`` times over ``cycles`` (+ noise [N])."""
+def synthetic_test(samples: int, cycles: int, noise: float, seed: int = 0, amplitude: float = 0.05,
+                   frequency: float = 2.0, parameters=None) -> Measurement:
+    """A sine of a damper (default: the bundled one, 2 Hz, 50 mm) sampled ``samples`` times over
+    ``cycles``, with 1 % sample-time jitter, 2 um of stroke noise and ``noise`` [N] on the force."""
     from scipy.interpolate import PchipInterpolator
 
-    steady = DamperRig().sine(0.05, 2.0, cycles=1, points_per_cycle=4096)
-    shape = PchipInterpolator((steady.time - steady.time[0]) * 2.0, steady.force)
+    steady = DamperRig(parameters).sine(amplitude, frequency, cycles=1, points_per_cycle=4096)
+    shape = PchipInterpolator((steady.time - steady.time[0]) * frequency, steady.force)
     rng = np.random.default_rng(seed)
-    dt = cycles / 2.0 / samples
+    dt = cycles / frequency / samples
     t = np.arange(samples) * dt + np.clip(rng.normal(0, 0.01 * dt, samples), -0.3 * dt, 0.3 * dt)
     t[0] = 0.0
-    x = 0.05 * np.sin(4 * np.pi * t) + rng.normal(0, 2e-6, samples)
-    return Measurement.from_arrays(t, x, shape((2.0 * t) % 1.0) + rng.normal(0, noise, samples), source="synthetic")
+    x = amplitude * np.sin(2 * np.pi * frequency * t) + rng.normal(0, 2e-6, samples)
+    return Measurement.from_arrays(t, x, shape((frequency * t) % 1.0) + rng.normal(0, noise, samples),
+                                   source="synthetic")
 
 
-@pytest.fixture(scope="module")
-def fits_of_a_20k_test():
-    """Reduced and sample-by-sample fits of a 20,000-sample, 400-cycle test (50 samples per cycle)."""
+def reduced_and_sample_fits(measurement):
+    """Reduced and sample-by-sample fits of ``measurement`` (3 parameters from a start 20-50 % off)."""
     from shockid.core.params import with_values
     from shockid.fitting.loops import loops_from_measurements
     from shockid.fitting.problem import FitProblem, fit
 
-    measurement = synthetic_test(20000, 400, noise=5.0)
     start = with_values(DamperRig().parameters, {"gas.charge_pressure": 0.6e6, "friction.coulomb_force": 20.0,
                                                  "rebound_valve.bleed_area": 2.5e-7})
     free = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area")
@@ -242,10 +243,16 @@ def fits_of_a_20k_test():
     return results
 
 
+@pytest.fixture(scope="module")
+def fits_of_a_20k_test():
+    """Reduced and sample-by-sample fits of a 20,000-sample, 400-cycle test (50 samples per cycle)."""
+    return reduced_and_sample_fits(synthetic_test(20000, 400, noise=5.0))
+
+
 @pytest.mark.slow
 def test_reduced_fit_agrees_with_the_sample_by_sample_fit_within_a_tenth_of_a_standard_error(fits_of_a_20k_test):
     (reduced_loop, reduced), (loop, full) = fits_of_a_20k_test["reduced"], fits_of_a_20k_test["samples"]
-    assert reduced_loop.samples <= 2000 < loop.samples and reduced_loop.raw_samples == loop.samples
+    assert reduced_loop.samples <= loop.samples / 4 and reduced_loop.raw_samples == loop.samples
     assert reduced.converged and full.converged
     for name, estimate in full.estimates.items():
         assert abs(reduced.estimates[name].value - estimate.value) < 0.1 * estimate.stderr, name
@@ -257,6 +264,41 @@ def test_reduced_fit_reports_the_same_standard_errors_and_the_noise(fits_of_a_20
     for name, estimate in full.estimates.items():
         assert reduced.estimates[name].stderr == pytest.approx(estimate.stderr, rel=0.05), name
     assert reduced_loop.force_noise == pytest.approx(5.0, rel=0.03)
+
+
+@pytest.mark.slow
+def test_a_fast_test_keeps_its_reversals_resolved_when_reduced():
+    """At 1.26 m/s peak (5 Hz, 40 mm), sampled off the cycle (49.875 samples per cycle, so the phases
+    fill it), the friction and the valves switch within 1/1000 cycle of the stroke reversals: 1000
+    equal bins put the reduced fit 0.84 standard errors from the sample-by-sample one; bins spanning
+    2 mm/s, four times narrower at the reversals, keep it within a tenth (measured 0.006)."""
+    from shockid.core.params import with_values
+    from shockid.fitting.loops import loops_from_measurements
+    from shockid.fitting.problem import FitProblem, fit
+
+    base = DamperRig().parameters
+    truth = with_values(base, {"gas.charge_pressure": 0.45e6, "friction.coulomb_force": 40.0,
+                               "rebound_valve.bleed_area": 3e-7, "compression_valve.bleed_area": 1.5e-7})
+    start = with_values(base, {"gas.charge_pressure": 0.55e6, "friction.coulomb_force": 30.0,
+                               "rebound_valve.bleed_area": 2.5e-7, "compression_valve.bleed_area": 1.8e-7})
+    measurement = synthetic_test(20000, 401, noise=5.0, seed=2, amplitude=0.04, frequency=5.0, parameters=truth)
+    free = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area", "compression_valve.bleed_area")
+    reduced_loop, full_loop = (loops_from_measurements([measurement], reduce_above=r)[0] for r in (4000, None))
+    reduced, full = (fit(FitProblem([loop], initial=start, free=free)) for loop in (reduced_loop, full_loop))
+    assert reduced_loop.samples <= full_loop.samples / 4 and reduced.converged and full.converged
+    for name in free:
+        assert abs(reduced.estimates[name].value - full.estimates[name].value) < 0.1 * full.estimates[name].stderr, name
+
+
+def test_bins_are_narrower_where_the_stroke_reverses():
+    from shockid.fitting.loops import REVERSAL_REFINEMENT, phase_average, reversal_density
+
+    phase = np.random.default_rng(5).uniform(0.0, 1.0, 200000)
+    density = reversal_density(phase, peak_velocity=1.0)
+    points, _, _, counts, _ = phase_average(phase, np.sin(2 * np.pi * phase), phase, bins=2000, density=density)
+    slow = np.abs(np.cos(2 * np.pi * points)) < 0.04  # well inside the 50 mm/s band
+    fast = np.abs(np.cos(2 * np.pi * points)) > 0.06
+    assert np.median(counts[fast]) / np.median(counts[slow]) == pytest.approx(REVERSAL_REFINEMENT, rel=0.05)
 
 
 def test_short_tests_are_not_reduced():

@@ -142,9 +142,11 @@ def test_the_collocation_polynomial_between_nodes_reproduces_a_cubic():
 
 
 def test_a_test_with_more_phases_than_steps_interpolates_inside_steps():
-    """2000 sample phases per cycle on 256 steps: the samples fall inside steps, the loop there (the
-    collocation polynomial) matches CVODES's steady loop (rtol 1e-10, 8 cycles dropped) within 2e-5
-    NRMSE (measured 7.5e-6), and the force Jacobian still matches finite differences."""
+    """2000 sample phases per cycle, more than FREE_MESH_FACTOR x 256 steps: the samples fall inside the
+    512 steps, the loop there (the collocation polynomial) matches CVODES's steady loop (rtol 1e-10,
+    8 cycles dropped) within 5e-6 NRMSE (measured 6.9e-7), and the force Jacobian still matches
+    finite differences."""
+    from shockid.fitting.periodic_loop import FREE_MESH_FACTOR
     from shockid.fitting.loop_model import loop_forces
     from shockid.simulation.settings import SolverSettings
 
@@ -152,13 +154,13 @@ def test_a_test_with_more_phases_than_steps_interpolates_inside_steps():
     loop = _cvodes_loops(truth, points=2000)[0]
     problem = FitProblem([loop], initial=truth, free=FREE)
     model = periodic_models(problem, steps_per_cycle=256)[0]
-    assert model.starts.size == 256 and np.count_nonzero(model.sample_offsets) > 1500
+    assert model.starts.size == FREE_MESH_FACTOR * 256 and np.count_nonzero(model.sample_offsets) > 1500
     theta = np.zeros(len(FREE))
     force, jacobian = model.evaluate(theta, problem.bases[0], loop.amplitude, loop.frequency)
     reference = loop_forces(truth, [loop], SolverSettings(rtol=1e-10, atol=1e-12, max_steps=10 ** 6),
                             discard_cycles=8)[0]
     at_samples = force[loop.model_grid()[1]]
-    assert np.sqrt(np.mean((at_samples - reference) ** 2) / np.mean(reference ** 2)) < 2e-5
+    assert np.sqrt(np.mean((at_samples - reference) ** 2) / np.mean(reference ** 2)) < 5e-6
     step = np.array([1e-5, 0.0])
     up, _ = model.evaluate(theta + step, problem.bases[0], loop.amplitude, loop.frequency)
     down, _ = model.evaluate(theta - step, problem.bases[0], loop.amplitude, loop.frequency)

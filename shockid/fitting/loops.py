@@ -7,7 +7,7 @@ sample by sample, with no interpolation or binning bias at the steep force rever
 
 Long tests (more than ``REDUCE_ABOVE`` kept samples) are phase-averaged first, so that the cost of
 a fit does not grow with the sampling rate. The samples, sorted by phase, are cut into about
-``PHASE_BINS`` bins of nearly equal count (1/1000 cycle wide; see :func:`phase_average`), and each
+:func:`phase_bins` bins of nearly equal count (1/1000 cycle wide or narrower; see :func:`phase_average`), and each
 bin becomes two points at its mean phase -+ the RMS phase offset of its samples, with the forces
 of the straight line fitted through the bin's samples there. For a model that is quadratic
 within a bin, the two points give exactly its mean over the samples (no bias at the steep
@@ -33,7 +33,10 @@ import numpy as np
 from shockid.core.errors import InputError
 
 REDUCE_ABOVE = 4000  # kept samples of a test above which it is phase-averaged for the fit
-PHASE_BINS = 1000  # phase bins of a phase-averaged test (two points each)
+MIN_BIN_SAMPLES = 3  # samples a phase bin holds at least (where its run has them)
+MIN_PHASE_BINS = 1000  # phase bins of a phase-averaged test (two points each), at least
+BIN_VELOCITY = 2e-3  # m/s: a bin spans at most this change of velocity at the stroke reversals
+REVERSAL_VELOCITY, REVERSAL_REFINEMENT = 0.05, 4.0  # m/s, and how many times narrower the bins are below it
 HASH_CHUNK = 1 << 20  # bytes
 
 
@@ -114,7 +117,28 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def phase_average(phase: np.ndarray, force: np.ndarray, displacement: np.ndarray, bins: int = PHASE_BINS):
+def phase_bins(amplitude: float, frequency: float) -> int:
+    """Phase bins of a test of ``amplitude`` [m] and ``frequency`` [Hz]: at least ``MIN_PHASE_BINS``, and
+    enough that a bin spans at most ``BIN_VELOCITY`` of velocity where the stroke reverses (velocity
+    ``2 pi f A`` times ``2 pi`` per cycle of phase there), so that the seal friction's switch (the
+    bundled one goes from -90 % to +90 % over +-7.4 mm/s) and the valves' opening stay resolved.
+    Measured on 20,000-sample, 400-cycle synthetic tests, the reduced fit's largest difference
+    from the sample-by-sample one (trf, 4 parameters) at 1000 / 2000 / 4000 bins: 0.23 / 0.03 / 0.04
+    standard errors at 0.63 m/s peak, 0.44 / 0.085 / 0.009 at 1.26 m/s, 0.017 / 0.019 / 0.014 at 0.13 m/s."""
+    peak_velocity = 2 * np.pi * frequency * amplitude
+    return max(MIN_PHASE_BINS, int(np.ceil(2 * np.pi * peak_velocity / BIN_VELOCITY)))
+
+
+def reversal_density(phase: np.ndarray, peak_velocity: float) -> np.ndarray:
+    """Relative bin density at each sample: ``REVERSAL_REFINEMENT`` where the stroke reverses (speed below
+    ``REVERSAL_VELOCITY``: the friction, the check valves and the valves' closing switch there, over a
+    few mm/s), 1 elsewhere; ``phase`` [cycles] of ``x = A sin(2 pi phase)``, ``peak_velocity`` [m/s]."""
+    slow = peak_velocity * np.abs(np.cos(2 * np.pi * phase)) < REVERSAL_VELOCITY
+    return np.where(slow, REVERSAL_REFINEMENT, 1.0)
+
+
+def phase_average(phase: np.ndarray, force: np.ndarray, displacement: np.ndarray, bins: int = MIN_PHASE_BINS,
+                  density: np.ndarray | None = None):
     """Two points per phase bin (see the module docstring): ``(phase [cycles], force [N], displacement
     [m], samples each point stands for, RMS deviation of its bin's forces from their straight line [N])``.
 
@@ -124,7 +148,7 @@ def phase_average(phase: np.ndarray, force: np.ndarray, displacement: np.ndarray
     """
     order = np.argsort(phase, kind="stable")
     sorted_phase = phase[order]
-    edges = _bin_edges(sorted_phase, bins)
+    edges = _bin_edges(sorted_phase, bins, None if density is None else density[order])
     counts = np.diff(edges)
 
     def mean(values):
@@ -152,12 +176,19 @@ def phase_average(phase: np.ndarray, force: np.ndarray, displacement: np.ndarray
     return phases, forces, displacements, np.repeat(counts / 2, 2), np.repeat(scatter, 2)
 
 
-def _bin_edges(sorted_phase: np.ndarray, bins: int) -> np.ndarray:
-    """Indices where the bins of :func:`phase_average` start, and the sample count at the end."""
-    target = max(sorted_phase.size / bins, 3.0)
+def _bin_edges(sorted_phase: np.ndarray, bins: int, density: np.ndarray | None = None) -> np.ndarray:
+    """Indices where the bins of :func:`phase_average` start, and the sample count at the end: runs cut
+    at gaps, each into bins of nearly equal summed ``density`` (per sample; equal counts without it),
+    fewer bins where that would leave the densest ones under ``MIN_BIN_SAMPLES`` samples."""
+    density = np.ones(sorted_phase.size) if density is None else density
+    cumulative = np.concatenate([[0.0], np.cumsum(density)])
+    target = max(cumulative[-1] / bins, MIN_BIN_SAMPLES * float(np.max(density, initial=1.0)))
     runs = np.concatenate([[0], np.flatnonzero(np.diff(sorted_phase) > 1.0 / bins) + 1, [sorted_phase.size]])
-    edges = [np.linspace(a, b, max(1, round((b - a) / target)) + 1).round().astype(int)[:-1]
-             for a, b in zip(runs[:-1], runs[1:])]
+    edges = []
+    for a, b in zip(runs[:-1], runs[1:]):
+        count = max(1, round((cumulative[b] - cumulative[a]) / target))
+        levels = cumulative[a] + (cumulative[b] - cumulative[a]) * np.arange(count) / count
+        edges.append(np.unique(np.searchsorted(cumulative[a:b], levels, side="right") - 1 + a))
     return np.concatenate([*edges, [sorted_phase.size]])
 
 
@@ -170,7 +201,7 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test", discard_
     come from the rig reader's cycle analysis; without them the same analysis
     (:func:`shockid.rigdata.cycles.analyse_cycles`) runs here, dropping ``discard_cycles`` start-up cycles.
     A test of more than ``reduce_above`` kept samples is phase-averaged to two points per phase bin
-    (``None``: never).
+    (:func:`phase_bins`; ``None``: never).
     """
     from shockid.rigdata.cycles import analyse_cycles
 
@@ -193,7 +224,9 @@ def prepare_sine_loop(time, displacement, force, *, name: str = "test", discard_
     points = {"phase": cycle_position % 1.0, "force": force[keep], "displacement": displacement[keep] - sine.offset}
     if reduce_above is not None and points["force"].size > reduce_above:
         names = ("phase", "force", "displacement", "counts", "scatter")
-        points = dict(zip(names, phase_average(points["phase"], points["force"], points["displacement"])))
+        density = reversal_density(points["phase"], 2 * np.pi * sine.frequency * sine.amplitude)
+        points = dict(zip(names, phase_average(points["phase"], points["force"], points["displacement"],
+                                               phase_bins(sine.amplitude, sine.frequency), density)))
     return SineLoop(name=name, amplitude=sine.amplitude, frequency=sine.frequency, cycles_used=cycles,
                     source=str(source), sha256=sha, weight=weight, **points)
 

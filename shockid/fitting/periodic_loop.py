@@ -33,6 +33,11 @@ from shockid.simulation.symbolic import symbolic_rig
 
 NEWTON_TOLERANCE = 1e-8  # estimated error [scaled state] left after a Newton step that ends the solve
 NEWTON_ITERATIONS = 15  # per start (the predicted one, then a fresh CVODES one)
+# steps of a test sampled at more phases than this many times the steps, then free of the samples: inside a
+# step the collocation polynomial is of lower order than at its end (measured on 20,000 samples over 400
+# cycles: 256 free steps put the sample-by-sample fit 0.1 standard errors from trf's at rtol 1e-10, 512
+# 0.01 and 1024 0.001)
+FREE_MESH_FACTOR = 2
 
 
 class PeriodicLoopModel:
@@ -353,8 +358,8 @@ def periodic_models(problem, steps_per_cycle: int | None = None) -> list[Periodi
     models = []
     for i, loop in enumerate(problem.loops):
         grid = loop.model_grid()[0]
-        if len(grid) > steps:  # more sample phases than steps: the samples fall inside steps
-            mesh = loop_mesh(problem, i, steps, monitored[i], at_samples=False)
+        if len(grid) > FREE_MESH_FACTOR * steps:  # more sample phases than that: the samples fall inside steps
+            mesh = loop_mesh(problem, i, FREE_MESH_FACTOR * steps, monitored[i], at_samples=False)
         else:
             starts, lengths, sample_steps = loop_mesh(problem, i, steps, monitored[i])
             mesh = starts, lengths, sample_steps, np.zeros(len(grid))
