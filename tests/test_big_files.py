@@ -259,11 +259,14 @@ def test_reduced_fit_agrees_with_the_sample_by_sample_fit_within_a_tenth_of_a_st
 
 
 @pytest.mark.slow
-def test_reduced_fit_reports_the_same_standard_errors_and_the_noise(fits_of_a_20k_test):
+def test_reduced_fit_reports_the_same_standard_errors_noise_and_nrmse(fits_of_a_20k_test):
     (reduced_loop, reduced), (_, full) = fits_of_a_20k_test["reduced"], fits_of_a_20k_test["samples"]
     for name, estimate in full.estimates.items():
         assert reduced.estimates[name].stderr == pytest.approx(estimate.stderr, rel=0.05), name
     assert reduced_loop.force_noise == pytest.approx(5.0, rel=0.03)
+    # the RMS over the samples, noise included (measured 0.6 % apart: the samples' largest |force|, the
+    # normaliser, carries their noise; without the bins' scatter the reduced figure was 46 % of it)
+    assert reduced.tests[0].nrmse == pytest.approx(full.tests[0].nrmse, rel=0.01)
 
 
 @pytest.mark.slow

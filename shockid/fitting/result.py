@@ -99,10 +99,17 @@ class LoopErrors:
 def loop_errors(loop, model_force) -> LoopErrors:
     """NRMSE (RMS force error over the samples / max |measured|) and peak-force errors [%].
 
-    Peaks are taken from the phase-binned averages of the loop, so that noise does not bias them.
+    For a phase-averaged loop the RMS is over the samples its points stand for: each point weighted by
+    its count, plus the scatter of the samples about their bin's line (exact for a model straight
+    within each bin), so the figure does not depend on the reduction. Peaks are taken from the
+    phase-binned averages of the loop, so that noise does not bias them.
     """
     measured = loop.force
-    nrmse = float(np.sqrt(np.mean((model_force - measured) ** 2)) / np.max(np.abs(measured)))
+    counts = loop.point_counts
+    squares = counts * (model_force - measured) ** 2
+    if loop.scatter is not None:
+        squares = squares + counts * loop.scatter ** 2
+    nrmse = float(np.sqrt(np.sum(squares) / np.sum(counts)) / np.max(np.abs(measured)))
     measured_avg, model_avg = loop.averaged(), loop.averaged(values=model_force)
 
     def peak_error(model_peak, measured_peak):
