@@ -13,7 +13,8 @@ process CPU time (``time.process_time``) of the whole ``DamperRig.sine`` call, s
 time on a machine shared with other work. Each case also reports the solver's counts per cycle
 (steps, right-hand sides, Jacobians) and its error against a reference integrated at rtol 1e-10,
 atol 1e-12: the largest force difference over the kept loop relative to the peak force, the
-relative error of either peak force, and of the energy per cycle. Usage::
+relative error of either peak force, and of the energy per cycle. The machinery's floor: the same
+CVODES through CasADi on a trivial 5-state ODE, its time per step (:func:`machinery_floor`). Usage::
 
     python scripts/bench_simulate.py [--json] [--repeats 20] [--topology NAME]
 """
@@ -148,6 +149,34 @@ def scipy_bdf_case(params, amplitude: float, frequency: float) -> dict:
     }
 
 
+def machinery_floor(repeats: int, jit: bool) -> dict:
+    """CasADi's CVODES on a trivial ODE at the benchmark's tolerances: five decoupled stiff linear
+    states (rates 1 to 1e4 per cycle) forced by cosines of 1 to 200 per cycle, output at the benchmark's
+    600 points. Its time per step is what the solver and CasADi's call of the right-hand side cost
+    before any model work: the floor under the twin-tube's time per step."""
+    import casadi as ca
+
+    from shockid.simulation.compiled import build_integrator
+
+    x, tau = ca.SX.sym("x", 5), ca.SX.sym("tau")
+    rates = np.array([1.0, 10.0, 100.0, 1e3, 1e4])
+    forcing = ca.vertcat(*[ca.cos(2 * np.pi * k * tau) for k in (1, 3, 7, 50, 200)])
+    dae = {"x": x, "t": tau, "p": ca.SX.sym("p"), "ode": -ca.DM(rates) * x + 1e3 * forcing}
+    cycles = KEPT + DISCARD
+    integrator = build_integrator("floor", SolverSettings(rtol=RTOL, atol=ATOL, jit=jit), dae, 0.0,
+                                  list(np.linspace(0.0, cycles, cycles * POINTS + 1)))
+    integrator(x0=np.zeros(5), p=0.0)
+    walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        integrator(x0=np.zeros(5), p=0.0)
+        walls.append(time.perf_counter() - start)
+    stats = integrator.stats()
+    return {"name": "trivial ODE" + (" jit" if jit else ""), "us_per_step": min(walls) / stats["nsteps"] * 1e6,
+            "steps": int(stats["nsteps"]), "rhs_per_step": stats["nfevals"] / stats["nsteps"],
+            "us_per_rhs_call_inside_casadi": stats.get("t_proc_daeF", float("nan")) / stats["nfevals"] * 1e6}
+
+
 def peak_agreement(cases: list[dict]) -> float:
     """Largest relative difference of either peak force from the CVODES case."""
     reference = cases[0]
@@ -187,6 +216,21 @@ def run(topology: str, repeats: int) -> dict:
     }
 
 
+def print_floor(floors: list[dict], reports: list[dict]) -> None:
+    """The machinery's time per step against the topologies' (wall time of their CVODES case)."""
+    for floor in floors:
+        print(f"{floor['name']}: {floor['us_per_step']:.1f} us per step ({floor['steps']} steps, "
+              f"{floor['rhs_per_step']:.2f} right-hand sides per step, {floor['us_per_rhs_call_inside_casadi']:.1f} us "
+              "per right-hand side as CasADi times it)")
+    for report in reports:
+        for case in report["cases"]:
+            if case["name"].startswith("casadi cvodes"):
+                per_step = case["ms_per_cycle"] * 1e3 / case["steps_per_cycle"]
+                print(f"{report['topology']} {case['name']}: {per_step:.1f} us per step; at {case['steps_per_cycle']:.0f} "
+                      f"steps per cycle the trivial ODE's time per step alone is "
+                      f"{floors[-1]['us_per_step'] * case['steps_per_cycle'] / 1e3:.2f} ms per cycle")
+
+
 def print_table(report: dict) -> None:
     test = report["test"]
     print(f"{report['topology']}: sine {test['amplitude_m'] * 1e3:g} mm at {test['frequency_Hz']:g} Hz, {test['cycles_simulated']} cycles "
@@ -220,12 +264,14 @@ def main() -> None:
     args = parser.parse_args()
     warnings.filterwarnings("ignore", category=FutureWarning)  # CasADi's numpy-mode notice
     reports = [run(name, args.repeats) for name in ([args.topology] if args.topology else TOPOLOGIES)]
+    floors = [machinery_floor(args.repeats, jit) for jit in (False, True)]
     if args.json:
-        print(json.dumps(reports, indent=2))
+        print(json.dumps({"topologies": reports, "machinery_floor": floors}, indent=2))
         return
     for report in reports:
         print_table(report)
         print()
+    print_floor(floors, reports)
     if args.model_variants:
         from bench_temperature import print_variant_table, variant_table
 

@@ -120,8 +120,8 @@ def with_values(tree: Any, values: dict[str, Any]) -> Any:
 
 
 def _plan_path(tree: Any, parts: list[str], value: Any, changes: dict) -> None:
-    """Record ``value`` at ``parts`` in the nested ``changes`` (groups: dicts; tuple entries: ``{index:
-    value}`` under the tuple's name) after checking that the path exists in ``tree``."""
+    """Record ``value`` at ``parts`` in the nested ``changes`` (groups: dicts; a tuple's entries: an
+    :class:`_Entries` under the tuple's name) after checking that the path exists in ``tree``."""
     head, rest = parts[0], parts[1:]
     index = None
     if head.endswith("]") and "[" in head:

@@ -33,7 +33,7 @@ import numpy as np
 from shockid.core.errors import InputError
 
 REDUCE_ABOVE = 4000  # kept samples of a test above which it is phase-averaged for the fit
-MIN_BIN_SAMPLES = 3  # samples a phase bin holds at least (where its run has them)
+MIN_BIN_SAMPLES = 3  # samples the densest phase bins hold at least
 MIN_PHASE_BINS = 1000  # phase bins of a phase-averaged test (two points each), at least
 BIN_VELOCITY = 2e-3  # m/s: a bin spans at most this change of velocity at the stroke reversals
 REVERSAL_VELOCITY, REVERSAL_REFINEMENT = 0.05, 4.0  # m/s, and how many times narrower the bins are below it
@@ -122,9 +122,12 @@ def phase_bins(amplitude: float, frequency: float) -> int:
     enough that a bin spans at most ``BIN_VELOCITY`` of velocity where the stroke reverses (velocity
     ``2 pi f A`` times ``2 pi`` per cycle of phase there), so that the seal friction's switch (the
     bundled one goes from -90 % to +90 % over +-7.4 mm/s) and the valves' opening stay resolved.
-    Measured on 20,000-sample, 400-cycle synthetic tests, the reduced fit's largest difference
-    from the sample-by-sample one (trf, 4 parameters) at 1000 / 2000 / 4000 bins: 0.23 / 0.03 / 0.04
-    standard errors at 0.63 m/s peak, 0.44 / 0.085 / 0.009 at 1.26 m/s, 0.017 / 0.019 / 0.014 at 0.13 m/s."""
+    Measured on 20,000-sample, 400-cycle synthetic tests sampled off the cycle, the reduced fit's
+    largest difference from the sample-by-sample one (trf, 4 parameters), with equal bins at 1000 /
+    2000 / 4000 bins: 0.23 / 0.03 / 0.04 standard errors at 0.63 m/s peak, 0.44 / 0.085 / 0.009 at
+    1.26 m/s, 0.017 / 0.019 / 0.014 at 0.13 m/s (the difference moves by up to 0.16 with the bin
+    count at 0.63 m/s: it depends on where a sharp switch falls in its bin); with these bins and
+    :func:`reversal_density`: 0.010, 0.001 and 0.005."""
     peak_velocity = 2 * np.pi * frequency * amplitude
     return max(MIN_PHASE_BINS, int(np.ceil(2 * np.pi * peak_velocity / BIN_VELOCITY)))
 

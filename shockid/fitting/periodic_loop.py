@@ -14,7 +14,11 @@ oil-mass row), compiled once per model structure and free set (not per data set:
 stroke enter as inputs) and mapped over the steps; :class:`PeriodicJacobian` solves ``G_z`` by its
 step structure. Newton starts from the last solution moved by its parameter sensitivity (``z +
 dz/dtheta dtheta``), so a trust-region step costs two to four iterations; the first evaluation
-starts from one CVODES simulation from rest (``discard_cycles`` dropped), as the full-space NLP does.
+starts from the CVODES cycle that placed the mesh (:func:`shockid.fitting.periodic.monitored_loops`,
+interpolated to the nodes), and a failed solve from a fresh CVODES simulation from rest. A test
+sampled at more phases than ``FREE_MESH_FACTOR`` times the steps has steps free of the samples
+(:func:`shockid.fitting.periodic.free_mesh`) and its states at the samples from each step's
+collocation polynomial.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ NEWTON_ITERATIONS = 15  # per start (the predicted one, then a fresh CVODES one)
 # steps of a test sampled at more phases than this many times the steps, then free of the samples: inside a
 # step the collocation polynomial is of lower order than at its end (measured on 20,000 samples over 400
 # cycles: 256 free steps put the sample-by-sample fit 0.1 standard errors from trf's at rtol 1e-10, 512
-# 0.01 and 1024 0.001)
+# 0.018 and 1024 0.001)
 FREE_MESH_FACTOR = 2
 
 
