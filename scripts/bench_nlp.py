@@ -48,7 +48,21 @@ estimates vs trf            0.0005 / 0.007 SE   --                 as periodic
 20 random starts            20 of 20, 82 s      20 of 20, 78 s     20 of 20, 297 s
 ==========================  ==================  =================  ==========================
 
-The older figures below are from before those two changes.
+Issue 13 then cut the periodic loop's steps to 256 per cycle at rtol 1e-7 (more for a tighter one),
+started Newton from the mesh's own CVODES cycle, and let a densely sampled test keep its samples
+inside steps; ``--reference --real --starts 20``, one run on a host whose second core came and went:
+
+==========================  ==================  =================  ==========================
+case                        periodic            trf                nlp
+==========================  ==================  =================  ==========================
+4 tests x 5 parameters      11 it, 1.1 s wall   9 it, 3.7 s        18 it, 4.8 s (jit 3.6 s)
+13 reference tests          12 it, 6.4 s        13 it, 13.7 s      14 it, 42 s (jit 30 s)
+estimates vs trf            0.001 / 0.002 SE    --                 as periodic
+real MR damper (3 tests)    29 it, 4.1 s        24 it, 5.8 s       --
+20 random starts            20 of 20, 67 s      20 of 20, 116 s    20 of 20, 204 s
+==========================  ==================  =================  ==========================
+
+The older figures below are from before the mass-row and mesh changes.
 
 Same optimum: 4 tests within 0.01 trf standard errors (stderr within 0.05 %); the 13 reference
 tests within 0.86 (the stroke-0 mass row and equal steps, both since fixed; stderr 0.3 %).
