@@ -7,16 +7,16 @@ sample by sample, with no interpolation or binning bias at the steep force rever
 
 Long tests (more than ``REDUCE_ABOVE`` kept samples) are phase-averaged first, so that the cost of
 a fit does not grow with the sampling rate. The samples, sorted by phase, are cut into about
-:func:`phase_bins` bins of nearly equal count (1/1000 cycle wide or narrower; see :func:`phase_average`), and each
-bin becomes two points at its mean phase -+ the RMS phase offset of its samples, with the forces
+:func:`phase_bins` bins (1/1000 cycle wide or narrower, and four times narrower where the stroke
+reverses, :func:`reversal_density`; see :func:`phase_average`), and each bin becomes two points at its mean phase -+ the RMS phase offset of its samples, with the forces
 of the straight line fitted through the bin's samples there. For a model that is quadratic
 within a bin, the two points give exactly its mean over the samples (no bias at the steep
 reversals, where a single point at the bin centre, or even at the mean phase, is biased by the
 curvature) and keep the first moment of the data (a single mean loses what the samples say about
 the slope). Each point's residual is weighted by the square root of the samples it stands for
 (:meth:`shockid.fitting.problem.FitProblem.residual_weights`), so the points give the
-sample-by-sample estimate and covariance even where the bins' counts differ (a run cut at a gap in
-the phase coverage): the weighted residual variance per point is the sample noise, which the
+sample-by-sample estimate and covariance even where the bins' counts differ (narrower bins at the
+reversals, a run cut at a gap in the phase coverage): the weighted residual variance per point is the sample noise, which the
 covariance (:mod:`shockid.fitting.result`) estimates from the residuals as before. The RMS deviation of each bin's forces from its straight line is kept as the
 noise estimate (:attr:`SineLoop.force_noise`). Phase-binned averages at 100 points are computed
 for plots and peak-force statistics.
