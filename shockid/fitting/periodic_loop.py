@@ -308,6 +308,7 @@ class _MappedCall:
 
     def __init__(self, function: ca.Function):
         self.function = function
+        self.sizes = [function.nnz_in(i) for i in range(function.n_in())]
         self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self.buffer, self.trigger = function.buffer()
         for i, out in enumerate(self.outputs):
@@ -316,9 +317,8 @@ class _MappedCall:
     def __call__(self, *inputs):
         keep = [np.ascontiguousarray(x, dtype=float).ravel() for x in inputs]
         for i, x in enumerate(keep):
-            if x.size != self.function.nnz_in(i):
-                raise ValueError(f"{self.function.name()}: input {i} has {x.size} values, expected "
-                                 f"{self.function.nnz_in(i)}")
+            if x.size != self.sizes[i]:
+                raise ValueError(f"{self.function.name()}: input {i} has {x.size} values, expected {self.sizes[i]}")
             self.buffer.set_arg(i, memoryview(x))
         self.trigger()
         return [out.copy() for out in self.outputs]
