@@ -222,13 +222,14 @@ def print_floor(floors: list[dict], reports: list[dict]) -> None:
         print(f"{floor['name']}: {floor['us_per_step']:.1f} us per step ({floor['steps']} steps, "
               f"{floor['rhs_per_step']:.2f} right-hand sides per step, {floor['us_per_rhs_call_inside_casadi']:.1f} us "
               "per right-hand side as CasADi times it)")
+    floor_of = {floor["name"].replace("trivial ODE", "casadi cvodes"): floor for floor in floors}
     for report in reports:
         for case in report["cases"]:
-            if case["name"].startswith("casadi cvodes"):
+            if case["name"] in floor_of:
                 per_step = case["ms_per_cycle"] * 1e3 / case["steps_per_cycle"]
                 print(f"{report['topology']} {case['name']}: {per_step:.1f} us per step; at {case['steps_per_cycle']:.0f} "
                       f"steps per cycle the trivial ODE's time per step alone is "
-                      f"{floors[-1]['us_per_step'] * case['steps_per_cycle'] / 1e3:.2f} ms per cycle")
+                      f"{floor_of[case['name']]['us_per_step'] * case['steps_per_cycle'] / 1e3:.2f} ms per cycle")
 
 
 def print_table(report: dict) -> None:
