@@ -35,21 +35,31 @@ def rig_file(path, seed=3):
 
 
 # --- the reference: the reader's analysis as it was, loop by loop ------------------------------
-def reference_sine(time, x, guess, t0):
-    def linear(tt, xx, f):
-        omega = 2 * np.pi * f
-        basis = np.column_stack([np.sin(omega * (tt - t0)), np.cos(omega * (tt - t0)), np.ones_like(tt)])
-        coef, *_ = np.linalg.lstsq(basis, xx, rcond=None)
-        return coef, float(np.sum((xx - basis @ coef) ** 2))
+def linear_sine_fit(time, x, frequency, t0):
+    """Least-squares ``(a, b, offset)`` of a sine of ``frequency`` by an SVD of the n x 3 basis, and its RSS."""
+    omega = 2 * np.pi * frequency
+    basis = np.column_stack([np.sin(omega * (time - t0)), np.cos(omega * (time - t0)), np.ones_like(time)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return coef, float(np.sum((x - basis @ coef) ** 2))
 
+
+def brent_frequency(time, x, guess, t0):
+    """The bounded Brent search on the RSS the reader used before (as precise as sqrt(eps) allows)."""
     half_width = 0.5 / (time[-1] - time[0])
     stride = max(1, time.size // signals.MAX_REFINE_SAMPLES)
-    best = minimize_scalar(lambda f: linear(time[::stride], x[::stride], f)[1],
+    best = minimize_scalar(lambda f: linear_sine_fit(time[::stride], x[::stride], f, t0)[1],
                            bounds=(max(guess - half_width, 0.5 * guess), guess + half_width),
                            method="bounded", options={"xatol": 1e-10 * guess})
-    (a, b, offset), rss = linear(time, x, float(best.x))
+    return float(best.x)
+
+
+def reference_sine(time, x, guess, t0):
+    """The sine the reader should find: the frequency of :func:`signals.refine_frequency` (checked
+    against the Brent search on its own), amplitude, phase and offset by SVD of every sample."""
+    frequency = signals.refine_frequency(time, x, guess, t0)
+    (a, b, offset), rss = linear_sine_fit(time, x, frequency, t0)
     amplitude = float(np.hypot(a, b))
-    return float(best.x), amplitude, float(np.arctan2(b, a)), float(offset), float(np.sqrt(rss / x.size) / amplitude)
+    return frequency, amplitude, float(np.arctan2(b, a)), float(offset), float(np.sqrt(rss / x.size) / amplitude)
 
 
 def reference_cycles(time, x, discard=1):
@@ -138,7 +148,7 @@ def test_fast_analysis_gives_the_reference_measurement(measured, samples):
     assert measured.cycles.bounds == bounds and measured.cycles.kept == kept
     close(measured.cycles.strokes, strokes, "strokes")
     frequency, amplitude, phase, offset, residual = sine
-    assert measured.frequency == frequency  # the same search on the same samples: the same float
+    assert measured.frequency == frequency  # the same refinement on the same samples: the same float
     close(measured.amplitude, amplitude, "amplitude")
     close(measured.cycles.sine.phase, phase, "phase")
     close(measured.displacement_offset, offset, "offset")
@@ -153,6 +163,38 @@ def test_fast_analysis_gives_the_reference_measurement(measured, samples):
     assert [p.direction for p in measured.peaks] == ["compression", "rebound"] * len(kept)
 
 
+def test_frequency_refinement_is_the_least_squares_frequency(samples):
+    """Gauss-Newton lands where the Brent search does, to the search's own precision (sqrt(eps)
+    relative), with a residual no larger; on a noise-free sine it gives the frequency to 1e-12."""
+    time, x, _ = samples
+    t0 = float(time[0])
+    guess = signals.dominant_frequency(time, x)
+    for part in (slice(None), slice(time.size // 7, time.size // 3)):
+        found, searched = (refine(time[part], x[part], guess, t0) for refine in (signals.refine_frequency,
+                                                                               brent_frequency))
+        assert abs(found - searched) <= 3e-8 * searched
+        stride = max(1, time[part].size // signals.MAX_REFINE_SAMPLES)  # the samples both looked at
+        rss = [linear_sine_fit(time[part][::stride], x[part][::stride], f, t0)[1] for f in (found, searched)]
+        assert rss[0] <= rss[1] * (1 + 1e-12)
+    clean = 0.04 * np.sin(2 * np.pi * 2.0137 * time + 0.3) + 0.003
+    assert abs(signals.refine_frequency(time, clean, 2.0137 * (1 + 1e-3), t0) - 2.0137) <= 1e-12 * 2.0137
+
+
+def test_where_newton_gives_up_the_brent_search_decides(samples, monkeypatch):
+    time, x, _ = samples
+    t0, calls = float(time[0]), []
+    newton = signals._projected_newton
+    monkeypatch.setattr(signals, "_projected_newton", lambda *a: calls.append(newton(*a)))  # always None
+    guess = signals.dominant_frequency(time, x)
+    stride = max(1, time.size // signals.MAX_REFINE_SAMPLES)
+    half_width = 0.5 / (time[-1] - time[0])
+    search = minimize_scalar(lambda f: signals._linear_sine_rss(time[::stride] - t0, x[::stride], f),
+                             bounds=(guess - half_width, guess + half_width), method="bounded",
+                             options={"xatol": 1e-10 * guess})
+    assert signals.refine_frequency(time, x, guess, t0) == float(search.x)
+    assert calls[0] is not None and calls[0] != float(search.x)  # Newton would have converged elsewhere
+
+
 def test_cycle_work_is_the_closed_trapezoid_of_each_cycle(measured):
     bounds = [measured.cycles.bounds[k] for k in measured.cycles.kept]
     x, f = measured.displacement, measured.force
@@ -165,9 +207,12 @@ def test_cycle_work_is_the_closed_trapezoid_of_each_cycle(measured):
 def test_savgol_and_the_decimated_grid_match_scipy_and_numpy(size):
     rng = np.random.default_rng(size)
     values = np.cumsum(rng.normal(size=size))
-    for window, deriv in ((5, 0), (41, 1), (125, 0), (301, 1)):
+    for window, deriv in ((5, 0), (31, 1), (41, 1), (125, 0), (301, 1)):  # direct, then FFT convolution
         expected = savgol_filter(values, window, 3, deriv=deriv, delta=1e-3, mode="interp")
         close(signals.savgol(values, window, deriv, 1e-3), expected, f"window {window}, deriv {deriv}")
+    for window in (5, 41):  # a record one window long: edges only, and one interior sample
+        expected = savgol_filter(values[:window], window, 3, deriv=1, delta=1e-3, mode="interp")
+        close(signals.savgol(values[:window], window, 1, 1e-3), expected, f"{window} samples")
     start, stop = 0.125, 7.3 + rng.random()
     indices = np.arange(0, size, 16)
     np.testing.assert_array_equal(signals.linspace_at(start, stop, size, indices),

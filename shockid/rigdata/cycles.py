@@ -22,9 +22,10 @@ MIN_SAMPLES_PER_CYCLE = 16
 PEAK_WINDOW = 1 / 40  # local fit around a velocity peak, +- this share of a period
 
 
-@dataclass(frozen=True)
+@dataclass
 class PeakPoint:
-    """One half cycle as a dyno reports it (compression-positive: rebound values are negative).
+    """One half cycle as a dyno reports it (compression-positive: rebound values are negative); a
+    plain dataclass, four times cheaper to build than a frozen one (a long test has thousands).
 
     ``velocity`` is the peak velocity [m/s], ``force_at_peak_velocity`` the force there [N], and
     ``peak_force`` the extreme (smoothed) force of the half cycle [N].
@@ -169,10 +170,10 @@ def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analy
     hi = np.searchsorted(time, at + period / 4, "left")
     peak_force = np.where(np.arange(at.size) % 2 == 0, _window_extremes(np.maximum, smoothed, lo, hi),
                           _window_extremes(np.minimum, smoothed, lo, hi))
-    return [PeakPoint(cycle=k, direction="rebound" if i % 2 else "compression", velocity=v, force_at_peak_velocity=f,
-                      peak_force=p)
-            for i, (k, v, f, p) in enumerate(zip(np.repeat(kept, 2).tolist(), peak_velocity.tolist(),
-                                                 force_at_peak.tolist(), peak_force.tolist()))]
+    directions = ("compression", "rebound") * kept.size
+    return [PeakPoint(k, d, v, f, p) for k, d, v, f, p in zip(np.repeat(kept, 2).tolist(), directions,
+                                                             peak_velocity.tolist(), force_at_peak.tolist(),
+                                                             peak_force.tolist())]
 
 
 def _window_extremes(extreme: np.ufunc, values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

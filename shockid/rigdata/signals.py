@@ -13,6 +13,7 @@ either, but more noise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -100,16 +101,70 @@ def _sine_least_squares(sin: np.ndarray, cos: np.ndarray, x: np.ndarray) -> tupl
 
 def refine_frequency(time: np.ndarray, x: np.ndarray, guess: float, t0: float) -> float:
     """The frequency [Hz] within +-0.5/duration of ``guess`` whose least-squares sine fits ``(time, x)``
-    best (bounded Brent search, on every n-th sample of a long record: at most ~MAX_REFINE_SAMPLES)."""
-    from scipy.optimize import minimize_scalar
+    best, on every n-th sample of a long record (at most ~MAX_REFINE_SAMPLES).
 
+    Variable-projection Gauss-Newton from ``guess`` (:func:`_projected_newton`); where it does not
+    settle inside that bracket, the bounded Brent search on the residual sum of squares."""
     half_width = 0.5 / (time[-1] - time[0])
     low, high = max(guess - half_width, 0.5 * guess), guess + half_width
     stride = max(1, time.size // MAX_REFINE_SAMPLES)  # long records: refine on every n-th sample
     elapsed, x = time[::stride] - t0, np.ascontiguousarray(x[::stride])  # once, not per evaluation
+    found = _projected_newton(elapsed - 0.5 * (elapsed[0] + elapsed[-1]), x, guess, low, high)
+    if found is not None:
+        return found
+    from scipy.optimize import minimize_scalar
+
     best = minimize_scalar(lambda f: _linear_sine_rss(elapsed, x, f), bounds=(low, high),
                            method="bounded", options={"xatol": 1e-10 * guess})
     return float(best.x)
+
+
+NEWTON_ITERATIONS = 20  # Gauss-Newton steps before the frequency search falls back to Brent
+NEWTON_TOLERANCE = 1e-13  # relative frequency step at which Gauss-Newton has converged
+RSS_ROUNDING = 1e-12  # relative rise of the residual sum of squares taken as rounding, not a worse fit
+
+
+def _projected_newton(tau: np.ndarray, x: np.ndarray, frequency: float, low: float, high: float) -> float | None:
+    """Gauss-Newton on the frequency of ``x ~ a sin + b cos + offset`` at times ``tau`` [s] (centred on
+    the record for conditioning), the linear coefficients projected out (Kaufman's variable
+    projection): each step is the least-squares fit of the residual by the frequency derivative of
+    the sine, made orthogonal to the linear basis. A step that raises the residual is halved.
+    ``None`` if it leaves ``[low, high]`` or does not converge."""
+    dot = lambda u, v: np.einsum("i,i", u, v)  # noqa: E731 (no BLAS threads for one pass)
+    x_sum = x.sum()
+
+    def fit(f: float):
+        phase = (2 * np.pi * f) * tau
+        sin, cos = np.sin(phase), np.cos(phase)
+        gram = np.array([[dot(sin, sin), dot(sin, cos), sin.sum()], [dot(sin, cos), dot(cos, cos), cos.sum()],
+                         [sin.sum(), cos.sum(), float(x.size)]])
+        a, b, offset = np.linalg.solve(gram, np.array([dot(sin, x), dot(cos, x), x_sum]))
+        residual = x - a * sin - b * cos - offset
+        return sin, cos, gram, a, b, residual, dot(residual, residual)
+
+    sin, cos, gram, a, b, residual, rss = fit(frequency)
+    for _ in range(NEWTON_ITERATIONS):
+        derivative = (2 * np.pi) * tau * (a * cos - b * sin)  # d(a sin + b cos)/d frequency
+        along = np.array([dot(sin, derivative), dot(cos, derivative), derivative.sum()])
+        curvature = dot(derivative, derivative) - float(along @ np.linalg.solve(gram, along))
+        if not curvature > 0:
+            return None
+        step = dot(derivative, residual) / curvature
+        for _halving in range(8):
+            trial = frequency + step
+            if not low <= trial <= high:
+                return None
+            found = fit(trial)
+            if found[-1] <= rss * (1 + RSS_ROUNDING):
+                break
+            step *= 0.5
+        else:
+            return None
+        frequency = trial
+        sin, cos, gram, a, b, residual, rss = found
+        if abs(step) <= NEWTON_TOLERANCE * frequency:
+            return float(frequency)
+    return None
 
 
 def linear_sine(time: np.ndarray, x: np.ndarray, frequency: float, t0: float) -> SineFit:
@@ -139,24 +194,46 @@ FFT_CHUNK = 1 << 18  # samples convolved at a time
 
 
 def savgol(values: np.ndarray, window: int, deriv: int, delta: float) -> np.ndarray:
-    """``scipy.signal.savgol_filter(values, window, POLYORDER, deriv, delta, mode='interp')``.
+    """``scipy.signal.savgol_filter(values, window, POLYORDER, deriv, delta, mode='interp')``, for
+    ``window <= values.size``.
 
-    Long windows convolve the interior by FFT, overlap-add, in chunks (the same sums to rounding,
-    ~1e-14 of the signal's scale, in O(n log window) instead of O(n window)); the edges are
-    scipy's own polynomial fits."""
-    from scipy.signal import oaconvolve, savgol_coeffs, savgol_filter
+    The interior is the convolution with scipy's coefficients: direct up to :data:`FFT_WINDOW`
+    samples, by FFT overlap-add in chunks above (the same sums to rounding, ~1e-14 of the signal's
+    scale, in O(n log window) instead of O(n window)). The first and last half windows evaluate
+    the cubic fitted to the first and last window, as scipy's ``mode='interp'`` does, through
+    matrices made once per window and derivative (:func:`_edge_matrices`)."""
+    from scipy.signal import oaconvolve, savgol_coeffs
 
-    if window <= FFT_WINDOW or values.size < 4 * window:
-        return savgol_filter(values, window, POLYORDER, deriv=deriv, delta=delta, mode="interp")
     coeffs = savgol_coeffs(window, POLYORDER, deriv=deriv, delta=delta, use="conv")
     half = window // 2
     out = np.empty_like(values)
-    for start in range(half, values.size - half, FFT_CHUNK):  # in chunks: a few chunks' memory at a time
-        stop = min(start + FFT_CHUNK, values.size - half)
-        out[start:stop] = oaconvolve(values[start - half:stop + half], coeffs, mode="valid")
-    out[:half] = savgol_filter(values[:window], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[:half]
-    out[-half:] = savgol_filter(values[-window:], window, POLYORDER, deriv=deriv, delta=delta, mode="interp")[-half:]
+    if window <= FFT_WINDOW:
+        out[half:values.size - half] = np.convolve(values, coeffs, mode="valid")
+    else:
+        for start in range(half, values.size - half, FFT_CHUNK):  # in chunks: a few chunks' memory at a time
+            stop = min(start + FFT_CHUNK, values.size - half)
+            out[start:stop] = oaconvolve(values[start - half:stop + half], coeffs, mode="valid")
+    first, last = _edge_matrices(window, deriv)
+    out[:half] = first @ values[:window] / delta ** deriv
+    out[values.size - half:] = last @ values[values.size - window:] / delta ** deriv
     return out
+
+
+@lru_cache(maxsize=32)
+def _edge_matrices(window: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(half x window)`` matrices that give the ``deriv``-th derivative [per sample^deriv] of the
+    least-squares cubic through ``window`` samples at its first and at its last ``window // 2``
+    samples. The cubic is in the window's position scaled to [-1, 1] (a well-conditioned basis)."""
+    half, centre = window // 2, (window - 1) / 2
+    u = (np.arange(window) - centre) / centre
+    powers = np.arange(POLYORDER + 1)
+    fit = np.linalg.pinv(u[:, None] ** powers)  # polynomial coefficients from the window's samples
+    factor = np.prod([powers - j for j in range(deriv)], axis=0) if deriv else np.ones(powers.size)
+
+    def derivative_at(points: np.ndarray) -> np.ndarray:
+        return factor * points[:, None] ** np.maximum(powers - deriv, 0) / centre ** deriv
+
+    return derivative_at(u[:half]) @ fit, derivative_at(u[window - half:]) @ fit
 
 
 def smooth(time: np.ndarray, values: np.ndarray, frequency: float, deriv: int = 0,

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import re
+from itertools import islice
 import warnings
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -246,11 +247,15 @@ def _classify(lines: list[str], limit: int | None = None) -> tuple[list[tuple[in
 def _layout(path: Path, numbered: list[tuple[int, str]], sample: list[str]) -> _Layout:
     """Delimiter (from the ``sample`` of last data lines), start of the data block and header."""
     delimiter, decimal_comma = _guess_delimiter(sample)
-    split = [(number, _split(line, delimiter)) for number, line in numbered[:MAX_HEADER_SEARCH]]
-    start = next((i for i, (_, cells) in enumerate(split) if _is_data(cells, decimal_comma)), None)
-    if start is None:
+    split = []  # the lines up to the first data line, split
+    for number, line in numbered[:MAX_HEADER_SEARCH]:
+        split.append((number, _split(line, delimiter)))
+        if _is_data(split[-1][1], decimal_comma):
+            break
+    else:
         raise InputError(f"{path}: found no lines of numbers in the first {len(split)} "
                          "lines, expected rows of time, displacement and force values")
+    start = len(split) - 1
     first_row = split[start][1]
     labels, units_row = _header([line for _, line in numbered[:start]], delimiter, len(first_row))
     notes = []
@@ -357,8 +362,14 @@ def _fast_layout(path: Path, head: bytes, tail: bytes, size: int):
     width = _pandas_width(lines[number - 1], layout.delimiter, len(layout.first_row))
     if width is None:
         return None
-    offset = ([0] + [m.end() for m in _LINE_BREAK.finditer(head)])[number - 1]
+    offset = _line_offset(head, number)
     return layout, [line for n, line in comments if n < number], offset, width
+
+
+def _line_offset(text: bytes, number: int) -> int:
+    """Byte offset of line ``number`` (1-based) in ``text``."""
+    breaks = _LINE_BREAK.finditer(text)
+    return 0 if number == 1 else next(islice(breaks, number - 2, None)).end()
 
 
 def _tail_sample(tail: bytes, from_start: bool, encoding: str) -> list[str] | None:
