@@ -7,8 +7,8 @@ samples into a temporary folder. Every case runs in a fresh process that first i
 and reads a small file (lazy imports are not timed); its peak memory is the rise of the peak
 resident set size (reset through ``/proc/self/clear_refs``, Linux) over the resident size before.
 Both wall and CPU (process) time are reported, each as a ratio to pandas; ``pandas``, ``parse`` and
-``read`` run ``--repeat`` times (default 3) and the best is kept, since the noise of a shared machine
-only ever adds. The read goals (``GOALS``: 3 x ``pandas.read_csv``, peak memory 3 x the file) are
+``read`` run in ``--repeat`` interleaved rounds (default 5, so that the baseline sees the same states
+of a shared machine) and the best of each is kept, since that noise only ever adds. The read goals (``GOALS``: 3 x ``pandas.read_csv``, peak memory 3 x the file) are
 checked at every size:
 
 - ``pandas``: ``pandas.read_csv`` of the file (the baseline);
@@ -168,24 +168,34 @@ def in_process(case: str, path: Path, reduce: bool = True) -> dict:
 
 
 # --- the run ---------------------------------------------------------------------------------
-def best_of(repeat: int, case: str, path: Path) -> dict:
-    """The run of ``case`` with the least time out of ``repeat`` (a shared machine's noise only adds),
-    with the least CPU time and peak memory of those runs."""
-    runs = [in_process(case, path) for _ in range(repeat)]
+def best_of(runs: list[dict]) -> dict:
+    """The run with the least time (a shared machine's noise only adds), with the least CPU time and
+    peak memory of all the runs."""
     best = dict(min(runs, key=lambda r: r["seconds"]))
     best.update(cpu_seconds=min(r["cpu_seconds"] for r in runs), memory_MB=min(r["memory_MB"] for r in runs))
     return best
 
 
-def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True, repeat: int = 3) -> dict:
+def interleaved(repeat: int, cases: tuple[str, ...], path: Path) -> dict[str, dict]:
+    """``repeat`` rounds of every case in turn, the best of each (:func:`best_of`): the baseline and
+    the cases it is compared with see the same states of a shared machine."""
+    runs: dict[str, list[dict]] = {case: [] for case in cases}
+    for _ in range(repeat):
+        for case in cases:
+            runs[case].append(in_process(case, path))
+    return {case: best_of(found) for case, found in runs.items()}
+
+
+def measure(files: dict[str, Path], careful_1m: bool, fits: bool = True, repeat: int = 5) -> dict:
     rows = []
     for samples in SIZES:
         path = files[f"{samples}"]
         row = {"samples": samples, "file_MB": path.stat().st_size / 2 ** 20}
-        for case in ("pandas", "parse", "read", "careful", "fit"):
-            if case == "careful" and samples == SIZES[-1] and not careful_1m or case == "fit" and not fits:
-                continue
-            row[case] = in_process(case, path) if case in ("fit", "careful") else best_of(repeat, case, path)
+        row.update(interleaved(repeat, ("pandas", "parse", "read"), path))
+        if careful_1m or samples != SIZES[-1]:
+            row["careful"] = in_process("careful", path)
+        if fits:
+            row["fit"] = in_process("fit", path)
         rows.append(row)
     if not fits:
         return {"rows": rows, "repeat": repeat}
@@ -215,7 +225,7 @@ def report(results: dict) -> None:
             print(f"{row['samples']:>9} {row['file_MB']:>8.1f} {case:>8} {r['seconds']:>8.3f} "
                   f"{r['seconds'] / base:>9.2f} {r['cpu_seconds']:>8.3f} {r['cpu_seconds'] / base_cpu:>9.2f} "
                   f"{r['memory_MB']:>8.1f} {r['memory_MB'] / row['file_MB']:>7.2f}  {note}")
-    print(f"\n(2 cores shared with other work: best of {results['repeat']} runs for pandas, parse and read)")
+    print(f"\n(2 cores shared with other work: best of {results['repeat']} interleaved rounds of pandas, parse and read)")
     print(f"read goals: within {GOALS['read_ratio']:g} x pandas.read_csv, peak memory within "
           f"{GOALS['memory_per_file_size']:g} x the file")
     for row in results["rows"]:
@@ -249,8 +259,8 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, help="write the files here and keep them (default: a temporary folder)")
     parser.add_argument("--reuse", action="store_true", help="with --keep: read the files already there, if all are")
     parser.add_argument("--no-fit", action="store_true", help="time the reading only (no fits, no accuracy check)")
-    parser.add_argument("--repeat", type=int, default=3, help="runs of pandas, parse and read per size (the best "
-                        "is reported; default 3)")
+    parser.add_argument("--repeat", type=int, default=5, help="interleaved rounds of pandas, parse and read per "
+                        "size (the best is reported; default 5)")
     parser.add_argument("--case", nargs=2, metavar=("CASE", "FILE"), help=argparse.SUPPRESS)
     parser.add_argument("--no-reduce", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()

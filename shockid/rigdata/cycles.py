@@ -149,14 +149,15 @@ def _local_values(time: np.ndarray, series: tuple[np.ndarray, ...], at: np.ndarr
 
 
 def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analysis: CycleAnalysis,
-                grid: np.ndarray | None = None) -> list[PeakPoint]:
+                grid: np.ndarray | None = None, smoothed_force: np.ndarray | None = None) -> list[PeakPoint]:
     """Compression and rebound :class:`PeakPoint` of every kept cycle.
 
     The velocity peaks where the fitted displacement sine crosses its mean (phase 0 and pi); a
     cycle owns the peaks from its start (less 1 % of a period) to its end. Velocity and force at a
     peak come from a local quadratic fit over +-1/40 period; the peak force is the extreme of the
     smoothed force over the half cycle centred on the velocity peak. ``grid`` is the uniform grid
-    of ``time`` (:func:`shockid.rigdata.signals.uniform_grid`), if the caller has it.
+    of ``time`` (:func:`shockid.rigdata.signals.uniform_grid`) and ``smoothed_force`` is
+    :func:`shockid.rigdata.signals.smooth` of ``force``, if the caller has them.
     """
     period = 1 / analysis.frequency
     kept = np.asarray(analysis.kept, dtype=int)
@@ -165,7 +166,7 @@ def peak_points(time: np.ndarray, velocity: np.ndarray, force: np.ndarray, analy
     centres = np.array([0.0, 0.5])  # compression, rebound
     at = (first[:, None] + (np.ceil(start[:, None] - centres - 0.01) + centres - start[:, None]) * period).ravel()
     peak_velocity, force_at_peak = _local_values(time, (velocity, force), at, PEAK_WINDOW * period)
-    smoothed = smooth(time, force, analysis.frequency, grid=grid)
+    smoothed = smooth(time, force, analysis.frequency, grid=grid) if smoothed_force is None else smoothed_force
     lo = np.searchsorted(time, at - period / 4, "right")
     hi = np.searchsorted(time, at + period / 4, "left")
     peak_force = np.where(np.arange(at.size) % 2 == 0, _window_extremes(np.maximum, smoothed, lo, hi),

@@ -10,6 +10,7 @@ the cycles (:mod:`shockid.rigdata.cycles`) and checks the force polarity.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -84,12 +85,14 @@ class Measurement:
         displacement = displacement - offset
         cycles.sine = replace(cycles.sine, offset=cycles.sine.offset - offset)  # describes the stored stroke
         grid = uniform_grid(time)  # shared by the velocity and the force smoothing
-        if velocity is None:
-            velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1, grid=grid), "derived"
-        else:
-            velocity_source = "file"
-        cycles.peaks = peak_points(time, velocity, force, cycles, grid=grid)
-        del grid
+        with ThreadPoolExecutor(1) as beside:  # numpy leaves the GIL: the force is smoothed on another core
+            smoothed_force = beside.submit(smooth, time, force, cycles.frequency, grid=grid)
+            if velocity is None:
+                velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1, grid=grid), "derived"
+            else:
+                velocity_source = "file"
+            cycles.peaks = peak_points(time, velocity, force, cycles, grid=grid, smoothed_force=smoothed_force.result())
+        del grid, smoothed_force
         measurement = cls(time, displacement, velocity, force, temperature, cycles, source=source,
                           velocity_source=velocity_source, displacement_offset=offset, **metadata)
         measurement.warnings.extend(measurement._polarity_warnings())
