@@ -113,8 +113,8 @@ class PeriodicTranscription:
         self.layout = theta_layout(problem)
         self.grids = [loop.model_grid() for loop in problem.loops]
         self.mass_row, self.mass_scale = oil_mass_row(rig, problem.base)
-        self.meshes = [loop_mesh(problem, i, steps_per_cycle, monitored)
-                       for i, monitored in enumerate(monitored_loops(problem))]
+        self.monitored = monitored_loops(problem)
+        self.meshes = [loop_mesh(problem, i, steps_per_cycle, monitored) for i, monitored in enumerate(self.monitored)]
         ny = self.nz - 1
         firsts = [ca.MX.sym(f"z0_{i}", ny) for i in range(len(problem.loops))]
         blocks = [ca.MX.sym(f"y{i}", ny, degree * mesh[0].size) for i, mesh in enumerate(self.meshes)]
@@ -221,22 +221,42 @@ class PeriodicTranscription:
 
     # --- initial guess ----------------------------------------------------------------------
     def initial_guess(self, theta0: np.ndarray) -> np.ndarray:
-        """``w`` at ``theta0``: every collocation state from one CVODES simulation from rest at
-        mid-stroke, ``discard_cycles`` dropped."""
+        """``w`` at ``theta0``: every test's collocation states from a CVODES cycle from rest at
+        mid-stroke, ``discard_cycles`` dropped: at the start (``theta0 = 0``) the monitored cycle that
+        placed the mesh, interpolated (:func:`interpolated_states`), elsewhere a simulation at the nodes."""
         rig, problem = self._rig, self.problem
-        points = ca.collocation_points(self.degree, "radau")
         parts = [np.asarray(theta0, dtype=float)]
         parameters = ca.Function("p", [self.theta], [ca.vertcat(*[self.parameters(i) for i in range(len(problem.loops))])])
         flat = np.asarray(parameters(theta0)).ravel().reshape(len(problem.loops), -1)
         for i, loop in enumerate(problem.loops):
             starts, lengths, _ = self.meshes[i]
-            times = (starts[:, None] + lengths[:, None] * np.asarray(points)[None, :]).ravel()
-            grid = problem.discard_cycles + np.concatenate([[starts[0]], times])
-            integrator = sine_states_integrator(problem.structure, tuple(grid), problem.settings)
-            states = np.asarray(call_quietly(integrator, rig.initial(flat[i]),
-                                             np.concatenate([flat[i], [loop.amplitude, loop.frequency]])))
-            parts.append(states.ravel(order="F"))
+            states = interpolated_states(self.monitored[i], starts, lengths, self.degree) if not np.any(theta0) else None
+            if states is None:
+                grid = problem.discard_cycles + node_phases(starts, lengths, self.degree)
+                integrator = sine_states_integrator(problem.structure, tuple(grid), problem.settings)
+                states = np.asarray(call_quietly(integrator, rig.initial(flat[i]), np.concatenate(
+                    [flat[i], [loop.amplitude, loop.frequency]]))).ravel(order="F")
+            parts.append(states)
         return np.concatenate(parts)
+
+
+def node_phases(starts: np.ndarray, lengths: np.ndarray, degree: int = DEGREE) -> np.ndarray:
+    """The phases [cycles] of a test's collocation states ``[y at phi_0; vec(Y)]``: ``phi_0``, then
+    every step's Radau points."""
+    points = np.asarray(ca.collocation_points(degree, "radau"))
+    return np.concatenate([[starts[0]], (starts[:, None] + lengths[:, None] * points[None, :]).ravel()])
+
+
+def interpolated_states(monitored, starts: np.ndarray, lengths: np.ndarray, degree: int = DEGREE) -> np.ndarray | None:
+    """The collocation states ``[y at phi_0; vec(Y)]`` (scaled, column-major) from a test's monitored
+    CVODES cycle (:func:`monitored_loops`), interpolated to :func:`node_phases` by a cubic spline;
+    ``None`` if that cycle was not simulated."""
+    from scipy.interpolate import CubicSpline
+
+    phases, states = monitored
+    if states is None:
+        return None
+    return CubicSpline(phases, states, axis=1)(node_phases(starts, lengths, degree)).ravel(order="F")
 
 
 def oil_mass_row(rig, p0) -> tuple[int, float]:

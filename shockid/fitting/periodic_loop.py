@@ -27,10 +27,11 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.sparse import csc_matrix
 
 from shockid.fitting.free import apply_free
+from shockid.fitting.periodic import (DEGREE, collocation_steps, interpolated_states, loop_mesh, monitored_loops,
+                                      node_phases, oil_mass_row, sine_states_integrator)
 from shockid.simulation.compiled import compiled_functions
 from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
@@ -55,7 +56,7 @@ class PeriodicLoopModel:
         self.starts, self.lengths, self.sample_steps, self.sample_offsets = mesh
         self.pattern = kernels.pattern(self.starts.size, self.sample_steps, self.sample_offsets)
         self.last = None  # (theta, z, dz/dtheta) of the last solution
-        self.first = kernels.interpolated_start(monitored, self.starts, self.lengths) if monitored else None
+        self.first = interpolated_states(monitored, self.starts, self.lengths, kernels.degree) if monitored else None
 
     def evaluate(self, theta, base, amplitude: float, frequency: float):
         theta = np.asarray(theta, dtype=float)
@@ -275,25 +276,10 @@ class CollocationKernels:
 
     def simulated_start(self, p, amplitude, frequency, starts, lengths, discard_cycles: int, settings):
         """``z`` from one CVODES simulation from rest at mid-stroke, ``discard_cycles`` dropped."""
-        from shockid.fitting.periodic import sine_states_integrator
-
-        grid = discard_cycles + self._node_phases(starts, lengths)
+        grid = discard_cycles + node_phases(starts, lengths, self.degree)
         integrator = sine_states_integrator(self.structure, tuple(grid), settings)
         states = np.asarray(call_quietly(integrator, self.rig.initial(p), np.concatenate([p, [amplitude, frequency]])))
         return states.ravel(order="F")
-
-    def interpolated_start(self, monitored, starts, lengths):
-        """``z`` from the monitored CVODES cycle of the mesh (:func:`shockid.fitting.periodic.monitored_loop`),
-        interpolated to the collocation nodes by a cubic spline; None if that cycle was not simulated."""
-        phases, states = monitored
-        if states is None:
-            return None
-        return CubicSpline(phases, states, axis=1)(self._node_phases(starts, lengths)).ravel(order="F")
-
-    def _node_phases(self, starts, lengths):
-        """The phases [cycles] of ``z``'s columns: ``phi_0``, then every step's collocation points."""
-        points = np.asarray(ca.collocation_points(self.degree, "radau"))
-        return np.concatenate([[starts[0]], (starts[:, None] + lengths[:, None] * points[None, :]).ravel()])
 
 
 def _own(function: ca.Function) -> ca.Function:
@@ -351,8 +337,6 @@ def collocation_kernels(structure, transforms, degree: int, mass_row: int, mass_
 
 def periodic_models(problem, steps_per_cycle: int | None = None) -> list[PeriodicLoopModel]:
     """One :class:`PeriodicLoopModel` per test of ``problem`` (the mesh of :mod:`shockid.fitting.periodic`)."""
-    from shockid.fitting.periodic import DEGREE, collocation_steps, loop_mesh, monitored_loops, oil_mass_row
-
     rig = symbolic_rig(*problem.structure)
     row, scale = oil_mass_row(rig, problem.base)
     transforms = tuple(f.transform() for f in problem.damper_free)
