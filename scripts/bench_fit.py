@@ -33,7 +33,7 @@ from shockid.fitting.loops import prepare_sine_loop
 from shockid.fitting.problem import FitProblem, fit
 from shockid.core.params import flatten, with_values
 from shockid.simulation.rig import DamperRig
-from shockid.simulation.parallel import THREADS_ENV, thread_count
+from shockid.core.threads import THREADS_ENV, thread_count
 from shockid.simulation.settings import SolverSettings
 
 FREE = ("gas.charge_pressure", "friction.coulomb_force", "rebound_valve.bleed_area", "rebound_valve.stack",

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from shockid.core.errors import InputError
+from shockid.core.threads import THREADS_ENV, beside, thread_count
 from shockid.dampers.registry import default_parameters
 from shockid.fitting.loops import prepare_sine_loop
 from shockid.fitting.problem import FitProblem
-from shockid.simulation.parallel import THREADS_ENV, parallel_map, thread_count
+from shockid.simulation.parallel import parallel_map
 from shockid.simulation.rig import DamperRig
 
 
@@ -97,3 +98,20 @@ def test_a_threaded_velocity_sweep_equals_serial_sines_and_leaves_the_streams_al
     for v, force in zip(velocities, sweep.rebound_force):
         single = rig.sine(0.025, v / (2 * np.pi * 0.025), cycles=1, points_per_cycle=100)
         assert force == single.peak_rebound_force
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_a_task_beside_runs_on_a_second_thread_only_where_threads_are_allowed(monkeypatch, threads):
+    monkeypatch.setenv(THREADS_ENV, threads)
+    started = threading.Event()
+
+    def task():
+        started.set()
+        return threading.current_thread()
+
+    with beside(task) as result:
+        if threads == "2":
+            assert started.wait(5)  # running while the block runs
+        else:
+            assert started.is_set()  # done before the block
+    assert (result() is threading.current_thread()) == (threads == "1")

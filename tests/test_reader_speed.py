@@ -9,6 +9,7 @@ import pytest
 from scipy.optimize import minimize_scalar
 from scipy.signal import savgol_filter
 
+from shockid.core.threads import THREADS_ENV
 from shockid.rigdata import signals
 from shockid.rigdata.measurement import cycle_work
 from shockid.rigdata.reader import read_rig_file
@@ -193,6 +194,16 @@ def test_where_newton_gives_up_the_brent_search_decides(samples, monkeypatch):
                              options={"xatol": 1e-10 * guess})
     assert signals.refine_frequency(time, x, guess, t0) == float(search.x)
     assert calls[0] is not None and calls[0] != float(search.x)  # Newton would have converged elsewhere
+
+
+def test_the_force_smoothed_beside_the_velocity_gives_the_serial_measurement(path, monkeypatch):
+    """On a second thread (two allowed) or first on the calling one (``SHOCKID_THREADS=1``): the same floats."""
+    monkeypatch.setenv(THREADS_ENV, "2")
+    threaded = read_rig_file(path)
+    monkeypatch.setenv(THREADS_ENV, "1")
+    serial = read_rig_file(path)
+    np.testing.assert_array_equal(threaded.velocity, serial.velocity)
+    assert threaded.peaks == serial.peaks
 
 
 def test_cycle_work_is_the_closed_trapezoid_of_each_cycle(measured):

@@ -64,7 +64,7 @@ def dask_client(scheduler: str | None, workers: int | None):
 
     from distributed import Client, LocalCluster
 
-    from shockid.simulation.parallel import THREADS_ENV
+    from shockid.core.threads import THREADS_ENV
 
     from shockid.core.errors import InputError
 

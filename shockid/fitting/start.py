@@ -46,6 +46,7 @@ CALIBRATION_LOOPS = 3  # loops the model is run on while calibrating (lowest, mi
 START_SETTINGS = SolverSettings(rtol=1e-6, atol=1e-8)
 MIN_GAS_FORCE_SHARE = 0.1  # F0 below this share of the start's gas force: an offset, not the gas
 RESTART_FACTOR = 3.0  # a fit ending above this multiple of the noise level is restarted
+REVERSAL_BAND = 1e-6  # |v| below this share of the peak velocity is at a reversal (1.6e-7 cycles from it)
 
 
 @dataclass(frozen=True)
@@ -59,8 +60,12 @@ class LoopStatics:
 
 
 def loop_velocity(loop: SineLoop) -> np.ndarray:
-    """Velocity [m/s] of every point of a loop (compression-positive), from its phase."""
-    return loop.peak_velocity * np.cos(2 * np.pi * loop.phase)
+    """Velocity [m/s] of every point of a loop (compression-positive), from its phase; exactly 0 at
+    points within ``REVERSAL_BAND`` of a stroke reversal (a rig sampling 4N times a cycle puts points
+    on the reversals, where the phase's rounding alone would pick the sign of the friction)."""
+    v = loop.peak_velocity * np.cos(2 * np.pi * loop.phase)
+    v[np.abs(v) < REVERSAL_BAND * loop.peak_velocity] = 0.0
+    return v
 
 
 def _hat_basis(v: np.ndarray, peak: float) -> np.ndarray:

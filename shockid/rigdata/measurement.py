@@ -10,13 +10,13 @@ the cycles (:mod:`shockid.rigdata.cycles`) and checks the force polarity.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from shockid.rigdata.cycles import CycleAnalysis, PeakPoint, analyse_cycles, peak_points
 from shockid.core.errors import InputError
+from shockid.core.threads import beside
 from shockid.rigdata.signals import smooth, uniform_grid
 
 SIGN_CONVENTIONS = ("compression-positive", "extension-positive")
@@ -85,13 +85,13 @@ class Measurement:
         displacement = displacement - offset
         cycles.sine = replace(cycles.sine, offset=cycles.sine.offset - offset)  # describes the stored stroke
         grid = uniform_grid(time)  # shared by the velocity and the force smoothing
-        with ThreadPoolExecutor(1) as beside:  # numpy leaves the GIL: the force is smoothed on another core
-            smoothed_force = beside.submit(smooth, time, force, cycles.frequency, grid=grid)
+        # numpy leaves the GIL: the force is smoothed on another core while the velocity is derived
+        with beside(smooth, time, force, cycles.frequency, grid=grid) as smoothed_force:
             if velocity is None:
                 velocity, velocity_source = smooth(time, displacement, cycles.frequency, deriv=1, grid=grid), "derived"
             else:
                 velocity_source = "file"
-            cycles.peaks = peak_points(time, velocity, force, cycles, grid=grid, smoothed_force=smoothed_force.result())
+            cycles.peaks = peak_points(time, velocity, force, cycles, grid=grid, smoothed_force=smoothed_force())
         del grid, smoothed_force
         measurement = cls(time, displacement, velocity, force, temperature, cycles, source=source,
                           velocity_source=velocity_source, displacement_offset=offset, **metadata)

@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import csv
 import re
-from itertools import islice
 import warnings
 from dataclasses import dataclass, field
 from datetime import datetime
+from itertools import islice
 from pathlib import Path
 
 import numpy as np

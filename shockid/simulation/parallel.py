@@ -2,33 +2,15 @@
 
 CasADi (3.7 and later) releases Python's GIL while a numeric function runs, so threads integrate
 different tests at once without copying models into other processes. ``SHOCKID_THREADS`` sets the
-number of threads (default: the cores this process may use; 1 runs everything in the calling
-thread, e.g. inside a Dask worker that already has a core of its own).
+number of threads (:func:`shockid.core.threads.thread_count`).
 """
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 
-from shockid.core.errors import InputError
-
-THREADS_ENV = "SHOCKID_THREADS"
-
-
-def thread_count() -> int:
-    """Threads for independent integrations: ``SHOCKID_THREADS`` or the usable cores."""
-    text = os.environ.get(THREADS_ENV, "").strip()
-    if not text:
-        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    try:
-        count = int(text)
-    except ValueError:
-        count = 0
-    if count < 1:
-        raise InputError(f"{THREADS_ENV} = '{text}': expected a whole number of threads, 1 or more")
-    return count
+from shockid.core.threads import thread_count
 
 
 @lru_cache(maxsize=None)
