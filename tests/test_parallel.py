@@ -47,12 +47,10 @@ def test_casadi_releases_the_gil_while_it_integrates():
                       {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 10 ** 7})
     stamps, stop = [], threading.Event()
 
-    def spin():
-        k = 0
+    def spin():  # sleeping between stamps: the GIL is free whenever CasADi's thread asks for it back
         while not stop.is_set():
-            k += 1
-            if k % 1000 == 0:
-                stamps.append(time.perf_counter())
+            stamps.append(time.perf_counter())
+            time.sleep(0.001)
 
     spinner = threading.Thread(target=spin)
     spinner.start()
