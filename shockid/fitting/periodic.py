@@ -103,7 +103,7 @@ class PeriodicTranscription:
                  steps_per_cycle: int | None = None, degree: int = DEGREE):
         self.problem = problem
         rig = symbolic_rig(*problem.structure)
-        self._rig, self.model = rig, rig.model
+        self.model = rig.model
         self.nz = rig.z.shape[0]
         steps_per_cycle = steps_per_cycle or collocation_steps(problem.settings)
         self.steps_per_cycle, self.degree = steps_per_cycle, degree
@@ -224,7 +224,7 @@ class PeriodicTranscription:
         """``w`` at ``theta0``: every test's collocation states from a CVODES cycle from rest at
         mid-stroke, ``discard_cycles`` dropped: at the start (``theta0 = 0``) the monitored cycle that
         placed the mesh, interpolated (:func:`interpolated_states`), elsewhere a simulation at the nodes."""
-        rig, problem = self._rig, self.problem
+        problem = self.problem
         parts = [np.asarray(theta0, dtype=float)]
         parameters = ca.Function("p", [self.theta], [ca.vertcat(*[self.parameters(i) for i in range(len(problem.loops))])])
         flat = np.asarray(parameters(theta0)).ravel().reshape(len(problem.loops), -1)
@@ -232,10 +232,8 @@ class PeriodicTranscription:
             starts, lengths, _ = self.meshes[i]
             states = interpolated_states(self.monitored[i], starts, lengths, self.degree) if not np.any(theta0) else None
             if states is None:
-                grid = problem.discard_cycles + node_phases(starts, lengths, self.degree)
-                integrator = sine_states_integrator(problem.structure, tuple(grid), problem.settings)
-                states = np.asarray(call_quietly(integrator, rig.initial(flat[i]), np.concatenate(
-                    [flat[i], [loop.amplitude, loop.frequency]]))).ravel(order="F")
+                states = simulated_states(problem.structure, flat[i], loop.amplitude, loop.frequency, starts, lengths,
+                                          problem.discard_cycles, problem.settings, self.degree)
             parts.append(states)
         return np.concatenate(parts)
 
@@ -245,6 +243,16 @@ def node_phases(starts: np.ndarray, lengths: np.ndarray, degree: int = DEGREE) -
     every step's Radau points."""
     points = np.asarray(ca.collocation_points(degree, "radau"))
     return np.concatenate([[starts[0]], (starts[:, None] + lengths[:, None] * points[None, :]).ravel()])
+
+
+def simulated_states(structure, p, amplitude: float, frequency: float, starts: np.ndarray, lengths: np.ndarray,
+                     discard_cycles: int, settings, degree: int = DEGREE) -> np.ndarray:
+    """The collocation states ``[y at phi_0; vec(Y)]`` (scaled, column-major) from one CVODES simulation
+    at parameters ``p`` from rest at mid-stroke, ``discard_cycles`` dropped, output at :func:`node_phases`."""
+    grid = discard_cycles + node_phases(starts, lengths, degree)
+    integrator = sine_states_integrator(structure, tuple(grid), settings)
+    initial = symbolic_rig(*structure).initial(p)
+    return np.asarray(call_quietly(integrator, initial, np.concatenate([p, [amplitude, frequency]]))).ravel(order="F")
 
 
 def interpolated_states(monitored, starts: np.ndarray, lengths: np.ndarray, degree: int = DEGREE) -> np.ndarray | None:

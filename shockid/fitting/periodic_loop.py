@@ -31,9 +31,8 @@ from scipy.sparse import csc_matrix
 
 from shockid.fitting.free import apply_free
 from shockid.fitting.periodic import (DEGREE, collocation_steps, interpolated_states, loop_mesh, monitored_loops,
-                                      node_phases, oil_mass_row, sine_states_integrator)
+                                      oil_mass_row, simulated_states)
 from shockid.simulation.compiled import compiled_functions
-from shockid.simulation.settings import call_quietly
 from shockid.simulation.symbolic import symbolic_rig
 
 NEWTON_TOLERANCE = 1e-8  # estimated error [scaled state] left after a Newton step that ends the solve
@@ -276,10 +275,8 @@ class CollocationKernels:
 
     def simulated_start(self, p, amplitude, frequency, starts, lengths, discard_cycles: int, settings):
         """``z`` from one CVODES simulation from rest at mid-stroke, ``discard_cycles`` dropped."""
-        grid = discard_cycles + node_phases(starts, lengths, self.degree)
-        integrator = sine_states_integrator(self.structure, tuple(grid), settings)
-        states = np.asarray(call_quietly(integrator, self.rig.initial(p), np.concatenate([p, [amplitude, frequency]])))
-        return states.ravel(order="F")
+        return simulated_states(self.structure, p, amplitude, frequency, starts, lengths, discard_cycles, settings,
+                                self.degree)
 
 
 def _own(function: ca.Function) -> ca.Function:

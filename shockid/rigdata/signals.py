@@ -136,8 +136,8 @@ def _projected_newton(tau: np.ndarray, x: np.ndarray, frequency: float, low: flo
     def fit(f: float):
         phase = (2 * np.pi * f) * tau
         sin, cos = np.sin(phase), np.cos(phase)
-        gram = np.array([[dot(sin, sin), dot(sin, cos), sin.sum()], [dot(sin, cos), dot(cos, cos), cos.sum()],
-                         [sin.sum(), cos.sum(), float(x.size)]])
+        sc, s1, c1 = dot(sin, cos), sin.sum(), cos.sum()
+        gram = np.array([[dot(sin, sin), sc, s1], [sc, dot(cos, cos), c1], [s1, c1, float(x.size)]])
         a, b, offset = np.linalg.solve(gram, np.array([dot(sin, x), dot(cos, x), x_sum]))
         residual = x - a * sin - b * cos - offset
         return sin, cos, gram, a, b, residual, dot(residual, residual)
